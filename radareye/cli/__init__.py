@@ -1,0 +1,1 @@
+"""The ``radareye`` command line. Each subcommand lives in its own module (``cmd_*.py``)."""

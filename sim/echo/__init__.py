@@ -1,0 +1,1 @@
+"""Echo synthesizers: SceneState + RadarConfig -> raw ADC frames. Registry in ``sim.echo.base``."""
