@@ -123,9 +123,8 @@ def run_replay_stats(args: argparse.Namespace) -> int:
     else:
         print("partial     no: the file holds whole frames only")
     if lost_frames:
-        print(
-            f"lost data   {len(lost_frames)} frames flagged: {lost_frames[:20]}{' ...' if len(lost_frames) > 20 else ''}"
-        )
+        more = " ..." if len(lost_frames) > 20 else ""
+        print(f"lost data   {len(lost_frames)} frames flagged (zero-filled bytes): {lost_frames[:20]}{more}")
     if not math.isfinite(out["duration_s"]):
         print("note        no frame period in the cfg")
     return 0
