@@ -1,0 +1,259 @@
+"""Echoes -> the raw ADC frame an IWR6843 records: the ADC synthesis shared by every synthesizer.
+
+Signal model (complex-baseband FMCW, the device's positive beat frequency): the TX chirp sweeps
+``f(t) = f0 + S t`` from the ramp start; a path of round-trip delay ``tau`` mixes down to
+
+    x(t) = a * exp(j 2 pi (f(t) tau - S tau^2 / 2))
+
+sampled at ``t_k = adcStart + k / fs``, i.e. ``f(t_k) = cfg.freqs_hz[k]`` (the wideband term is exact: every
+sample carries its own RF frequency). The ``- S tau^2 / 2`` term is the residual video phase (< 0.01 rad
+here, kept because it is free). Per path ``p``, chirp ``c`` and receiver ``m``:
+
+    tau_pcm(t_k) = tau_p + 2 v_p (c T_chirp + t_k) / c0 - m d u_x,p / c0
+
+``v_p`` the one-way path-length rate (moves the path between and within chirps), ``d`` the RX spacing
+(lambda/2 at the centre frequency of the sampled band unless given) and ``u_x`` the direction cosine along
+the array (x, RX0 -> RX3); a wave from +x reaches RX3 first, so its delay is shorter there and the array
+phase across RX is ``exp(-j 2 pi f_k m d u_x / c0)``. Then, in order:
+
+1. antenna patterns: TX and RX element power gain ``G(u)`` (:class:`AntennaPattern`, ISK defaults),
+   amplitude ``sqrt(G_tx G_rx)`` applied to each path from its arrival direction (co-located TX/RX: the
+   departure direction is taken equal to the arrival direction; true for single bounces);
+2. TX power and receiver noise: received power ``P_tx |a|^2``; complex white Gaussian noise of power
+   ``k T0 fs F`` (input referred, noise bandwidth = the complex sample rate, noise figure ``F``);
+3. the IF high-pass filter: first-order sections at the profile's HPF1 and HPF2 corners, applied to each
+   path at its beat frequency ``S tau`` as the steady-state response ``H(f) = (j f/fc) / (1 + j f/fc)``
+   (the filter transient at the ramp start is left out: the ADC starts ``adcStartTime`` after it);
+   noise is white after the filter in this model (the HPF shapes it only below ~0.5 MHz);
+4. ADC scaling: an input-referred complex tone of power ``P`` gives ``32767 sqrt(P / P_fs)`` counts with
+   ``P_fs [dBm] = adc_full_scale_dbm - rx_gain_db``; I and Q are rounded to integers and clipped to int16.
+
+Defaults: TX power 12 dBm and noise figure 12 dB (IWR6843 datasheet SWRS219: 12 dBm TX, 12-13 dB NF at
+60-64 GHz); RX gain from the profile (``rxGain`` bits 5..0; 30 dB in the default cfg); ADC full scale
++10 dBm at the ADC (an assumption: it puts the thermal noise at ~9 counts rms at 30 dB gain, and the real
+corner-reflector fixture's noise floor, ~78 counts rms, at 48 dB gain, a common mmWave Studio setting).
+
+TX->RX leakage (on-chip and board coupling) is one extra path at ``leakage_range_m`` (a few cm of apparent
+range) with power ``leakage_db`` relative to the TX power (-45 dB default: TI quotes 35-50 dB TX-RX
+isolation for its EVMs), arriving from boresight; the IF high-pass then attenuates it strongly.
+
+Multi-TX (TDM) configurations are synthesized as if every chirp came from TX0 (the pouring harness uses
+one TX); the ADC's anti-alias low-pass and phase noise are not modelled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from radareye.config import RadarConfig
+from radareye.constants import C_M_PER_S
+from sim.echo.base import Echoes
+
+#: Boltzmann constant [J/K] and the reference temperature of a noise figure [K].
+K_BOLTZMANN_J_PER_K: float = 1.380649e-23
+T0_K: float = 290.0
+
+DEFAULT_TX_POWER_DBM: float = 12.0
+DEFAULT_NOISE_FIGURE_DB: float = 12.0
+DEFAULT_ADC_FULL_SCALE_DBM: float = 10.0
+DEFAULT_LEAKAGE_DB: float = -45.0
+DEFAULT_LEAKAGE_RANGE_M: float = 0.03
+INT16_MAX: int = 32767
+
+
+@dataclass(frozen=True)
+class AntennaPattern:
+    """Element power gain of a patch antenna: ``G(u) = G0 (1 - u_x^2)^(q_az/2) (1 - u_y^2)^(q_el/2)`` in
+    front (u_z > 0), ``G0 * back_lobe`` behind.
+
+    ``u`` is the unit direction in the radar frame (x along the array = azimuth plane x-z, y the elevation
+    plane). ``q`` follows from the one-way half-power beamwidth: ``cos(hpbw/2)^q = 1/2``.
+
+    ISK defaults (IWR6843ISK, TI SWRU546 / mmWaveICBoost antenna guide: ~7 dBi per element, the azimuth
+    pattern wide (measured over +-60 deg), elevation narrower (+-30 deg)): G0 7 dBi, half-power beamwidth
+    90 deg in azimuth, 40 deg in elevation, -20 dB behind. The beamwidths are read off TI's plots, not
+    measured here.
+    """
+
+    peak_gain_dbi: float = 7.0
+    hpbw_azimuth_deg: float = 90.0
+    hpbw_elevation_deg: float = 40.0
+    back_lobe_db: float = -20.0
+
+    @staticmethod
+    def _exponent(hpbw_deg: float) -> float:
+        if hpbw_deg >= 180.0:  # no roll-off over the front half-space
+            return 0.0
+        return math.log(0.5) / math.log(math.cos(math.radians(hpbw_deg / 2)))
+
+    @property
+    def q_azimuth(self) -> float:
+        return self._exponent(self.hpbw_azimuth_deg)
+
+    @property
+    def q_elevation(self) -> float:
+        return self._exponent(self.hpbw_elevation_deg)
+
+    def power_gain(self, direction: np.ndarray) -> np.ndarray:
+        """Linear power gain for unit directions [P, 3] (radar frame) -> float64 [P]."""
+        u = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+        g0 = 10.0 ** (self.peak_gain_dbi / 10.0)
+        ca2 = np.clip(1.0 - u[:, 0] ** 2, 0.0, 1.0)
+        ce2 = np.clip(1.0 - u[:, 1] ** 2, 0.0, 1.0)
+        front = g0 * ca2 ** (self.q_azimuth / 2) * ce2 ** (self.q_elevation / 2)
+        back = g0 * 10.0 ** (self.back_lobe_db / 10.0)
+        return np.where(u[:, 2] > 0, np.maximum(front, back), back)
+
+
+ISK_PATTERN = AntennaPattern()
+#: An isotropic (0 dBi) element: for tests and for amplitudes that already hold the antenna gains.
+ISOTROPIC = AntennaPattern(peak_gain_dbi=0.0, hpbw_azimuth_deg=180.0, hpbw_elevation_deg=180.0, back_lobe_db=0.0)
+
+
+def hpf_response(beat_freq_hz: np.ndarray, cfg: RadarConfig) -> np.ndarray:
+    """Steady-state complex gain of the IF high-pass chain (HPF1 and HPF2, first order each) at beat
+    frequencies [P] Hz -> complex128 [P]."""
+    f = np.asarray(beat_freq_hz, dtype=np.float64)
+    h = np.ones(f.shape, dtype=np.complex128)
+    for fc in (cfg.profile.hpf1_corner_hz, cfg.profile.hpf2_corner_hz):
+        x = 1j * f / fc
+        h *= x / (1.0 + x)
+    return h
+
+
+def noise_power_w(cfg: RadarConfig, noise_figure_db: float = DEFAULT_NOISE_FIGURE_DB) -> float:
+    """Input-referred receiver noise power per complex sample, k T0 fs F [W]."""
+    return K_BOLTZMANN_J_PER_K * T0_K * cfg.sample_rate_hz * 10.0 ** (noise_figure_db / 10.0)
+
+
+def counts_per_sqrt_watt(cfg: RadarConfig, rx_gain_db: float | None = None, adc_full_scale_dbm: float = 10.0) -> float:
+    """ADC counts of a complex tone per sqrt(W) of input-referred power (see the module docstring)."""
+    gain = cfg.profile.rx_gain_db if rx_gain_db is None else rx_gain_db
+    p_fs_w = 10.0 ** ((adc_full_scale_dbm - gain - 30.0) / 10.0)
+    return INT16_MAX / math.sqrt(p_fs_w)
+
+
+def leakage_echo(leakage_db: float = DEFAULT_LEAKAGE_DB, leakage_range_m: float = DEFAULT_LEAKAGE_RANGE_M) -> Echoes:
+    """The TX->RX leakage as one boresight path (amplitude relative to TX, antenna gains not applied)."""
+    return Echoes(
+        delay_s=np.array([2.0 * leakage_range_m / C_M_PER_S]),
+        amplitude=np.array([10.0 ** (leakage_db / 20.0) + 0j]),
+        direction=np.array([[0.0, 0.0, 1.0]]),
+        velocity_m_per_s=np.zeros(1),
+        label=np.array(["leakage"], dtype=object),
+    )
+
+
+def beat_signal(
+    echoes: Echoes,
+    cfg: RadarConfig,
+    rx_spacing_m: float | None = None,
+) -> np.ndarray:
+    """Noise-free beat signal, unit TX power, no antenna pattern/HPF/scaling: sum_p a_p exp(j phase_pcmk).
+
+    Args:
+        echoes: paths (amplitudes taken as given).
+        cfg: waveform (freqs, chirp period, shape).
+        rx_spacing_m: RX element spacing [m] (default lambda/2 at the centre of the sampled band).
+
+    Returns:
+        complex128 [chirps, rx, samples].
+
+    Vectorized by factoring the phase: ``exp(j 2 pi f_k tau_pcm) = B_pk U_pk^c R_pk^m`` with the per-chirp
+    and per-RX steps raised to integer powers by repeated multiplication, then one batched matrix product
+    over paths per sample (cost ~P*K*(C+M) complex products + a [K, C, P] x [K, P, M] matmul).
+    """
+    n_chirps, n_rx, n = cfg.frame_shape
+    if len(echoes) == 0:
+        return np.zeros((n_chirps, n_rx, n), dtype=np.complex128)
+    d = cfg.wavelength_m / 2.0 if rx_spacing_m is None else rx_spacing_m
+    fk = cfg.freqs_hz  # [K]
+    p = cfg.profile
+    tk = p.adc_start_time_s + np.arange(n) / p.sample_rate_hz  # [K] time from the ramp start
+    tau = np.asarray(echoes.delay_s, dtype=np.float64)[:, None]  # [P, 1]
+    v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)[:, None]
+    ux = np.asarray(echoes.direction, dtype=np.float64)[:, 0:1]
+    amp = np.asarray(echoes.amplitude, dtype=np.complex128)[:, None]
+    # base phase of chirp 0, RX0 (cycles), including the motion within the chirp and the residual video phase
+    cyc = fk * (tau + 2.0 * v * tk / C_M_PER_S) - 0.5 * p.slope_hz_per_s * tau**2
+    base = amp * np.exp(2j * np.pi * np.mod(cyc, 1.0))  # [P, K]
+    step_c = np.exp(2j * np.pi * np.mod(fk * (2.0 * v * cfg.chirp_period_s / C_M_PER_S), 1.0))  # [P, K]
+    step_m = np.exp(-2j * np.pi * np.mod(fk * (d * ux / C_M_PER_S), 1.0))  # [P, K]
+    left = np.empty((n_chirps,) + base.shape, dtype=np.complex128)  # [C, P, K]
+    left[0] = base
+    for c in range(1, n_chirps):
+        left[c] = left[c - 1] * step_c
+    right = np.empty((n_rx,) + base.shape, dtype=np.complex128)  # [M, P, K]
+    right[0] = 1.0
+    for m in range(1, n_rx):
+        right[m] = right[m - 1] * step_m
+    # out[c, m, k] = sum_p left[c, p, k] * right[m, p, k]
+    out = np.matmul(left.transpose(2, 0, 1), right.transpose(2, 1, 0))  # [K, C, M]
+    return out.transpose(1, 2, 0)
+
+
+def adc_from_echoes(
+    echoes: Echoes,
+    cfg: RadarConfig,
+    rng: np.random.Generator | None = None,
+    noise_figure_db: float = DEFAULT_NOISE_FIGURE_DB,
+    tx_power_dbm: float = DEFAULT_TX_POWER_DBM,
+    rx_gain_db: float | None = None,
+    adc_full_scale_dbm: float = DEFAULT_ADC_FULL_SCALE_DBM,
+    leakage: bool = True,
+    leakage_db: float = DEFAULT_LEAKAGE_DB,
+    leakage_range_m: float = DEFAULT_LEAKAGE_RANGE_M,
+    antenna: AntennaPattern | None = ISK_PATTERN,
+    hpf: bool = True,
+    rx_spacing_m: float | None = None,
+    quantize: bool = True,
+) -> np.ndarray:
+    """Synthesize one raw ADC frame from propagation paths.
+
+    Args:
+        echoes: paths with amplitudes relative to the TX voltage for *isotropic* antennas (the TX/RX element
+            patterns are applied here from ``direction``; pass ``antenna=None`` when the amplitudes already
+            hold them).
+        cfg: the waveform.
+        rng: noise generator; ``None`` gives a noise-free frame.
+        noise_figure_db: receiver noise figure [dB].
+        tx_power_dbm: TX output power [dBm].
+        rx_gain_db: receiver gain [dB]; default the profile's ``rxGain``.
+        adc_full_scale_dbm: complex-tone power at the ADC that reaches int16 full scale [dBm].
+        leakage, leakage_db, leakage_range_m: add the TX->RX leakage path (see module docstring).
+        antenna: element pattern applied to TX and RX (``None``: amplitudes used as given).
+        hpf: apply the IF high-pass chain.
+        rx_spacing_m: RX spacing [m] (default lambda/2 at the centre frequency).
+        quantize: round to integer counts and clip to int16; otherwise float counts, unclipped.
+
+    Returns:
+        complex64 [chirps, rx, samples] in ADC counts (I + jQ).
+    """
+    if leakage:
+        echoes = Echoes.concat([echoes, leakage_echo(leakage_db, leakage_range_m)])
+    amp = np.asarray(echoes.amplitude, dtype=np.complex128)
+    if antenna is not None and len(echoes):
+        gain = antenna.power_gain(echoes.direction)  # TX and RX elements identical
+        if leakage:  # leakage is a coupling, not a radiated path
+            gain[-1] = 1.0
+        amp = amp * gain  # sqrt(G_tx G_rx) = G for identical elements
+    if hpf and len(echoes):
+        amp = amp * hpf_response(cfg.slope_hz_per_s * np.asarray(echoes.delay_s), cfg)
+    scale = counts_per_sqrt_watt(cfg, rx_gain_db, adc_full_scale_dbm)
+    v_tx = math.sqrt(10.0 ** ((tx_power_dbm - 30.0) / 10.0))
+    scaled = Echoes(echoes.delay_s, amp * (v_tx * scale), echoes.direction, echoes.velocity_m_per_s, echoes.label)
+    x = beat_signal(scaled, cfg, rx_spacing_m)
+    if rng is not None:
+        sigma = scale * math.sqrt(noise_power_w(cfg, noise_figure_db) / 2.0)
+        x = x + sigma * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+    if quantize:
+        re = np.clip(np.rint(x.real), -INT16_MAX - 1, INT16_MAX)
+        im = np.clip(np.rint(x.imag), -INT16_MAX - 1, INT16_MAX)
+        out = np.empty(x.shape, dtype=np.complex64)
+        out.real = re
+        out.imag = im
+        return out
+    return x.astype(np.complex64)
