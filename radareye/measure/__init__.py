@@ -1,0 +1,27 @@
+"""Per-frame surface measurement stages (between beamforming and tracking): see :mod:`radareye.measure.base`."""
+
+from radareye.measure.base import (
+    STAGES,
+    Candidate,
+    MeasureError,
+    MeasureStage,
+    StaticModel,
+    make_stage,
+    register_stage,
+    stage_names,
+    surface_candidate,
+    surface_range_m,
+)
+
+__all__ = [
+    "STAGES",
+    "Candidate",
+    "MeasureError",
+    "MeasureStage",
+    "StaticModel",
+    "make_stage",
+    "register_stage",
+    "stage_names",
+    "surface_candidate",
+    "surface_range_m",
+]
