@@ -1,0 +1,270 @@
+"""Static-clutter suppression on the received vector r [rx, samples] (before beamforming).
+
+The trap (``docs/physics.md``): a background that already holds the liquid surface leaves a *ghost* at the
+old level once the surface moves: r - r_bg = s_new - s_old. With a level that moves by less than a range bin
+over the whole fill, that ghost is not even separable in range from the true echo. So every filter here
+keeps the liquid surface out of its background:
+
+- ``"none"`` (:class:`NoClutter`): r unchanged.
+- ``"background"`` (:class:`BackgroundSubtraction`): r - r_bg with r_bg captured in the *empty* scene
+  (empty target container, no source container, no liquid): it holds no surface, hence no pre-pour ghost.
+  Known limit: the empty container's bottom echo is in r_bg; once liquid covers the bottom (water is
+  opaque) r - r_bg carries the negated bottom echo at level 0. Seed :class:`SurfaceExcludingBackground`
+  with r_bg to have that re-learned away.
+- ``"adaptive"`` (:class:`SurfaceExcludingBackground`): needs no background. A slow exponential average
+  of r *minus the current surface echo*: each frame the strongest echo inside the container's range window
+  (gated around the previous one) is fitted as a point reflector (per-antenna range and complex amplitude,
+  the matched filter + ML refinement of :mod:`radareye.dsp.refine`) and removed before the average is
+  updated. The background thus learns the rim, the table, the leakage, but never the surface, static or
+  moving; a fit error left in it decays with the average's time constant.
+- ``"first-frames"`` (:class:`FirstFramesSubtraction`): the naive mean of the first frames subtracted. It
+  *does* leave the pre-pour ghost (kept as the reference the tests show the problem with).
+
+All filters: ``update(r) -> r_clean`` (complex64 [rx, samples]), ``reset()``; built by name with
+:func:`make_clutter`.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+
+import numpy as np
+
+from radareye.config import RadarConfig
+from radareye.constants import C_M_PER_S
+from radareye.dsp.geometry import LEAKAGE_RANGE_M, container_range_window_m
+from radareye.dsp.refine import refine_range_ml
+from radareye.dsp.types import MountGeometry
+from radareye.errors import RadarEyeError
+
+
+class ClutterFilter(ABC):
+    """Base class: one received vector in, the clutter-suppressed one out."""
+
+    name: str = ""
+
+    @abstractmethod
+    def update(self, r: np.ndarray) -> np.ndarray:
+        """r: complex [rx, samples] of one frame -> complex64 [rx, samples]."""
+
+    def reset(self) -> None:
+        """Forget the state learnt from earlier frames (the captured background of
+        :class:`BackgroundSubtraction` is kept). Stateless filters have nothing to forget."""
+        return None
+
+
+def _check_r(r: np.ndarray, shape: tuple[int, ...] | None, who: str) -> np.ndarray:
+    r = np.asarray(r)
+    if r.ndim != 2:
+        raise RadarEyeError(f"{who}: r must be [rx, samples], got shape {r.shape}")
+    if shape is not None and r.shape != shape:
+        raise RadarEyeError(f"{who}: r has shape {r.shape}, the filter was set up for {shape}")
+    return r.astype(np.complex64, copy=False)
+
+
+class NoClutter(ClutterFilter):
+    """No suppression: r passes unchanged."""
+
+    name = "none"
+
+    def update(self, r: np.ndarray) -> np.ndarray:
+        return _check_r(r, None, "NoClutter")
+
+
+class BackgroundSubtraction(ClutterFilter):
+    """r - r_bg with an empty-scene background (empty target container, no source, no liquid).
+
+    Args:
+        background: complex [rx, samples], the combined received vector of the empty scene (e.g. the mean
+            of a few frames: :meth:`from_frames`).
+    """
+
+    name = "background"
+
+    def __init__(self, background: np.ndarray) -> None:
+        bg = np.asarray(background)
+        if bg.ndim != 2:
+            raise RadarEyeError(f"BackgroundSubtraction: background must be [rx, samples], got shape {bg.shape}")
+        self.background = bg.astype(np.complex64)
+
+    @classmethod
+    def from_frames(cls, rs: np.ndarray | list[np.ndarray]) -> BackgroundSubtraction:
+        """Background = mean of empty-scene received vectors ``rs`` [n, rx, samples]."""
+        arr = np.asarray(rs)
+        if arr.ndim != 3 or arr.shape[0] == 0:
+            raise RadarEyeError(f"BackgroundSubtraction.from_frames: need [n >= 1, rx, samples], got {arr.shape}")
+        return cls(arr.mean(axis=0))
+
+    def update(self, r: np.ndarray) -> np.ndarray:
+        return _check_r(r, self.background.shape, "BackgroundSubtraction") - self.background
+
+
+class FirstFramesSubtraction(ClutterFilter):
+    """Naive: subtract the mean of the first ``n_frames`` frames (output zeros while it is learnt).
+
+    Leaves a ghost at the level the liquid had then: use it only as the counter-example."""
+
+    name = "first-frames"
+
+    def __init__(self, n_frames: int = 10) -> None:
+        if n_frames < 1:
+            raise RadarEyeError(f"FirstFramesSubtraction: n_frames must be >= 1, got {n_frames}")
+        self.n_frames = int(n_frames)
+        self.reset()
+
+    def reset(self) -> None:
+        self._sum: np.ndarray | None = None
+        self._n = 0
+
+    def update(self, r: np.ndarray) -> np.ndarray:
+        r = _check_r(r, None if self._sum is None else self._sum.shape, "FirstFramesSubtraction")
+        if self._n < self.n_frames:
+            self._sum = r.astype(np.complex128) if self._sum is None else self._sum + r
+            self._n += 1
+        return (r - self._sum / self._n).astype(np.complex64)
+
+
+class SurfaceExcludingBackground(ClutterFilter):
+    """Background learnt without an empty scene, the surface echo kept out of it (see module docstring).
+
+    Per frame: e = r - b; the surface is the strongest echo of the Hann-windowed matched-filter profile
+    sum_m |E_m(R)|^2 inside ``search_window_m`` (within ``gate_m`` of the last surface once one was found);
+    each antenna's range is refined by ML and its complex amplitude fitted by least squares, giving the
+    point-echo model s_hat[m, k] = A_m exp(j 2 pi f_k 2 R_m / c). Then b <- b + alpha (r - s_hat - b) and
+    the output is r - b (which holds the surface, whether static or moving).
+
+    Args:
+        freqs_hz: float [samples], the sampled RF frequencies (``cfg.freqs_hz``).
+        search_window_m: one-way range window [m] where the surface can be (the container's).
+        alpha: update gain of the background (time constant 1/alpha frames; 0.05 = 0.4 s at 50 Hz).
+        gate_m: once a surface is found, search only within this distance of it [m].
+        initial: optional starting background [rx, samples] (e.g. an empty-scene capture); zeros otherwise.
+        n_search: points of the coarse search grid over the window.
+    """
+
+    name = "adaptive"
+
+    def __init__(
+        self,
+        freqs_hz: np.ndarray,
+        search_window_m: tuple[float, float],
+        alpha: float = 0.05,
+        gate_m: float = 0.03,
+        initial: np.ndarray | None = None,
+        n_search: int = 64,
+    ) -> None:
+        if not 0.0 < alpha <= 1.0:
+            raise RadarEyeError(f"SurfaceExcludingBackground: alpha must be in (0, 1], got {alpha}")
+        r0, r1 = search_window_m
+        if not r1 > r0 >= 0.0:
+            raise RadarEyeError(f"SurfaceExcludingBackground: bad search window {search_window_m}")
+        self.freqs_hz = np.asarray(freqs_hz, dtype=np.float64)
+        self.search_window_m = (float(r0), float(r1))
+        self.alpha = float(alpha)
+        self.gate_m = float(gate_m)
+        self.initial = None if initial is None else np.asarray(initial, dtype=np.complex128)
+        k = self.freqs_hz.shape[0]
+        self._ranges = np.linspace(r0, r1, int(n_search))
+        hann = 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(k) + 0.5) / k)
+        self._e = (
+            hann[:, None] * np.exp(-4j * np.pi * self.freqs_hz[:, None] * self._ranges[None, :] / C_M_PER_S)
+        ).astype(np.complex64)
+        self.reset()
+
+    def reset(self) -> None:
+        self._b: np.ndarray | None = None if self.initial is None else self.initial.copy()
+        #: range [m] of the surface found in the last frame (NaN before the first).
+        self.surface_range_m = math.nan
+        #: the last surface model s_hat, complex128 [rx, samples] (None before the first frame).
+        self.surface_model: np.ndarray | None = None
+
+    def _fit_surface(self, e: np.ndarray) -> np.ndarray:
+        prof = (np.abs(e.astype(np.complex64) @ self._e) ** 2).sum(axis=0)
+        if math.isfinite(self.surface_range_m):
+            prof = np.where(np.abs(self._ranges - self.surface_range_m) <= self.gate_m, prof, -1.0)
+        i = int(np.argmax(prof))
+        r_common = refine_range_ml(e, self.freqs_hz, float(self._ranges[i]))
+        lo, hi = self.search_window_m
+        if not lo - self.gate_m <= r_common <= hi + self.gate_m:
+            r_common = float(self._ranges[i])
+        f = self.freqs_hz
+        model = np.empty_like(e)
+        for m in range(e.shape[0]):
+            r_m = refine_range_ml(e[m], f, r_common, n_iter=3)
+            if abs(r_m - r_common) > 0.01:  # the per-antenna refinement only corrects the array term (mm)
+                r_m = r_common
+            steer = np.exp(4j * np.pi * f * r_m / C_M_PER_S)
+            amp = np.vdot(steer, e[m]) / f.shape[0]
+            model[m] = amp * steer
+        self.surface_range_m = r_common
+        return model
+
+    def update(self, r: np.ndarray) -> np.ndarray:
+        r = _check_r(r, None if self._b is None else self._b.shape, "SurfaceExcludingBackground").astype(np.complex128)
+        if r.shape[1] != self.freqs_hz.shape[0]:
+            raise RadarEyeError(
+                f"SurfaceExcludingBackground: r has {r.shape[1]} samples, freqs_hz {self.freqs_hz.shape[0]}"
+            )
+        if self._b is None:
+            self._b = np.zeros_like(r)
+        s_hat = self._fit_surface(r - self._b)
+        self.surface_model = s_hat
+        self._b += self.alpha * (r - s_hat - self._b)
+        return (r - self._b).astype(np.complex64)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Registry
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _make_none(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw: object) -> ClutterFilter:
+    return NoClutter()
+
+
+def _make_background(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw: object) -> ClutterFilter:
+    bg = kw.get("background")
+    if bg is None:
+        raise RadarEyeError("clutter 'background' needs an empty-scene background (background=[rx, samples])")
+    return BackgroundSubtraction(np.asarray(bg))
+
+
+def _make_adaptive(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw: object) -> ClutterFilter:
+    if cfg is None or geometry is None:
+        raise RadarEyeError("clutter 'adaptive' needs the radar config and the mount geometry")
+    margin = float(kw.pop("range_margin_m", 0.02))  # type: ignore[arg-type]
+    leak = float(kw.pop("leakage_range_m", LEAKAGE_RANGE_M))  # type: ignore[arg-type]
+    window = container_range_window_m(geometry, margin, leak)
+    bg = kw.pop("background", None)
+    return SurfaceExcludingBackground(cfg.freqs_hz, window, initial=bg, **kw)  # type: ignore[arg-type]
+
+
+def _make_first(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw: object) -> ClutterFilter:
+    return FirstFramesSubtraction(int(kw.get("n_frames", 10)))  # type: ignore[arg-type]
+
+
+#: name -> factory(cfg, geometry, **options) -> ClutterFilter
+CLUTTER_FILTERS: dict[str, Callable[..., ClutterFilter]] = {
+    "none": _make_none,
+    "background": _make_background,
+    "adaptive": _make_adaptive,
+    "first-frames": _make_first,
+}
+
+
+def make_clutter(
+    name: str, cfg: RadarConfig | None = None, geometry: MountGeometry | None = None, **options: object
+) -> ClutterFilter:
+    """Build the clutter filter registered as ``name``.
+
+    ``"none"``: no arguments. ``"background"``: ``background=`` [rx, samples] empty-scene r. ``"adaptive"``:
+    ``cfg`` and ``geometry`` (search window = the container's range window), options ``alpha``, ``gate_m``,
+    ``range_margin_m``, ``leakage_range_m``, ``background`` (seed). ``"first-frames"``: ``n_frames``.
+    """
+    try:
+        factory = CLUTTER_FILTERS[name]
+    except KeyError:
+        raise RadarEyeError(f"unknown clutter filter {name!r}; choose one of {', '.join(CLUTTER_FILTERS)}") from None
+    return factory(cfg, geometry, **options)
