@@ -1,0 +1,244 @@
+"""Literal references of the physics tracker's minimum-cost path (slow; for tests and the latency benchmark).
+
+- :class:`LiteralPhysicsTracker`: the same incremental problem as :class:`radareye.track.physics.
+  PhysicsTracker`, written as explicit Python loops over every allowed transition (target cell x source cell),
+  with the paper's transition cost evaluated term by term and the constraints checked one by one. Back-pointers
+  are kept for every slot (no ring, no commit), so its :meth:`path` is the exact optimum.
+- :func:`path_cost` and :func:`brute_force_path`: the cost of a given path and the optimum by enumerating
+  every path, for tiny inputs (validates the literal tracker itself).
+
+Conventions (shared with the fast tracker, see its module docstring): the predecessor of slot 0 is a
+phantom node with P = 0 (pinned to the start cell, or free); E_t(x) is the cost of the best path ending at x.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+from radareye.estimate import LevelEstimate
+from radareye.track.base import Tracker, opening_mask, spectrum_usable
+from radareye.track.refine import RangeRefiner
+
+
+def transition_cost(
+    p_from: float, p_to: float, di: int, dj: int, w: float = 1.0, w_theta: float = 0.1, w_tau: float = 0.1
+) -> float:
+    """The paper's cost of one transition: -P_t(i, j) - P_t+1(i', j') + w (w_theta |di| + w_tau |dj|)."""
+    return -p_from - p_to + w * (w_theta * abs(di) + w_tau * abs(dj))
+
+
+def allowed(
+    di: int,
+    dj: int,
+    q: int,
+    max_cells: int | None = None,
+    monotone: bool = False,
+    slosh_cells: int = 0,
+) -> bool:
+    """Whether a transition by (di, dj) cells is allowed: inside the Q x Q neighbourhood, |dj| <= max_cells
+    (the rate bound, None = none) and, when ``monotone``, dj <= slosh_cells (range may not grow more)."""
+    half = (q - 1) // 2
+    if abs(di) > half or abs(dj) > half:
+        return False
+    if max_cells is not None and abs(dj) > max_cells:
+        return False
+    if monotone and dj > slosh_cells:
+        return False
+    return True
+
+
+def rate_cells(max_rate_m_per_s: float | None, dt_s: float, range_step_m: float) -> int | None:
+    """Range cells one transition may move under the rate bound: max(1, ceil(v dt / step)); None = no bound."""
+    if max_rate_m_per_s is None or not (math.isfinite(dt_s) and dt_s > 0) or not range_step_m > 0:
+        return None
+    return max(1, math.ceil(max_rate_m_per_s * dt_s / range_step_m - 1e-9))
+
+
+def path_cost(powers: list[np.ndarray], path: list[tuple[int, int]], **weights: float) -> float:
+    """Cost of ``path`` (one (i, j) per slot) through normalized spectra ``powers`` ([n_a, n_r] each), the sum
+    of :func:`transition_cost` over consecutive slots (no phantom start)."""
+    total = 0.0
+    for t in range(len(path) - 1):
+        (i, j), (k, m) = path[t], path[t + 1]
+        total += transition_cost(float(powers[t][i, j]), float(powers[t + 1][k, m]), k - i, m - j, **weights)
+    return total
+
+
+def brute_force_path(
+    powers: list[np.ndarray], q: int, start: tuple[int, int] | None = None, **weights: float
+) -> list[tuple[int, int]]:
+    """The minimum-cost path by enumerating every sequence of cells (tiny inputs only: n_cells ** T paths).
+
+    ``start``: the phantom predecessor of slot 0 (P = 0; its transition into slot 0 is charged and must be
+    allowed); None = free start (slot 0 counted once as a path end, plus -P_0 for the free phantom sitting on
+    the same cell, i.e. like an interior node).
+    """
+    n_a, n_r = powers[0].shape
+    cells = [(i, j) for i in range(n_a) for j in range(n_r)]
+    best, best_path = math.inf, None
+    for cand in itertools.product(cells, repeat=len(powers)):
+        ok = all(allowed(b[0] - a[0], b[1] - a[1], q) for a, b in itertools.pairwise(cand))
+        if not ok:
+            continue
+        c = path_cost(powers, list(cand), **weights)
+        if start is None:
+            c += -float(powers[0][cand[0]])
+        else:
+            di, dj = cand[0][0] - start[0], cand[0][1] - start[1]
+            if not allowed(di, dj, q):
+                continue
+            c += transition_cost(0.0, float(powers[0][cand[0]]), di, dj, **weights)
+        if c < best:
+            best, best_path = c, list(cand)
+    assert best_path is not None
+    return best_path
+
+
+class LiteralPhysicsTracker(Tracker):
+    """Loop-by-loop reference of :class:`radareye.track.physics.PhysicsTracker` (same options, same results,
+    about 10^3 times slower). ``history`` is accepted and ignored: every back-pointer is kept."""
+
+    def __init__(
+        self,
+        grid: AoaTofGrid,
+        geometry: MountGeometry,
+        q: int = 5,
+        w: float = 1.0,
+        w_theta: float = 0.1,
+        w_tau: float = 0.1,
+        normalize: str = "max",
+        init_frames: int = 10,
+        max_flow_ml_per_s: float | None = 150.0,
+        rate_margin_cm_per_s: float = 5.0,
+        monotone: bool = False,
+        slosh_cells: int = 0,
+        opening_window: bool = True,
+        refine: str | None = "parabolic",
+        history: int = 0,
+        frame_period_s: float = 0.02,
+    ) -> None:
+        super().__init__(grid, geometry)
+        self.q, self.w, self.w_theta, self.w_tau = q, w, w_theta, w_tau
+        self.normalize = normalize
+        self.init_frames = init_frames
+        if max_flow_ml_per_s is None:
+            self.max_rate_m_per_s = None
+        else:
+            area = math.pi * geometry.container_radius_m**2
+            self.max_rate_m_per_s = max_flow_ml_per_s * 1e-6 / area + rate_margin_cm_per_s / 100.0
+        self.monotone, self.slosh_cells = monotone, slosh_cells
+        self.opening_window = opening_window
+        self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
+        self.refiner = RangeRefiner(refine, grid, geometry)
+        self.frame_period_s = frame_period_s
+        self.reset(None)
+
+    def reset(self, initial: LevelEstimate | None = None) -> None:
+        n_a, n_r = self.grid.shape
+        self.refiner.reset()
+        self._bps: list[list[list[tuple[int, int]]]] = []  # per slot: [i'][j'] -> source cell
+        self._updates: list[object] = []  # per update: slot number, "init" or None
+        self._last_t = math.nan
+        self._init: list[list[float]] | None = None
+        self._init_n = 0
+        self._start: tuple[int, int] | None = None
+        self._prev = [[0.0] * n_r for _ in range(n_a)]
+        start = self._initial_cell(initial)
+        if start is not None:
+            if not self.mask[start]:
+                cells = [(i, j) for i in range(n_a) for j in range(n_r) if self.mask[i, j]]
+                start = min(cells, key=lambda c: (c[0] - start[0]) ** 2 + (c[1] - start[1]) ** 2)
+            self._pin(start)
+        elif self.init_frames > 0:
+            self._e = None
+            self._init = [[0.0] * n_r for _ in range(n_a)]
+        else:
+            self._e = [[0.0 if self.mask[i, j] else math.inf for j in range(n_r)] for i in range(n_a)]
+
+    def _pin(self, cell: tuple[int, int]) -> None:
+        n_a, n_r = self.grid.shape
+        self._e = [[math.inf] * n_r for _ in range(n_a)]
+        self._e[cell[0]][cell[1]] = 0.0
+        self._prev = [[0.0] * n_r for _ in range(n_a)]
+        self._start = cell
+
+    def update(self, spectrum: Spectrum) -> LevelEstimate:
+        power = np.asarray(self._check(spectrum), dtype=np.float64)
+        n_a, n_r = self.grid.shape
+        if not spectrum_usable(power):
+            self._updates.append(None)
+            return LevelEstimate.none()
+        if self.normalize == "max":
+            peak = max(float(power[i, j]) for i in range(n_a) for j in range(n_r) if self.mask[i, j])
+            if not peak > 0:
+                self._updates.append(None)
+                return LevelEstimate.none()
+            p = [[float(power[i, j]) / peak for j in range(n_r)] for i in range(n_a)]
+        else:
+            p = [[float(power[i, j]) for j in range(n_r)] for i in range(n_a)]
+        t = float(spectrum.time_s)
+        if self._e is None:
+            for i in range(n_a):
+                for j in range(n_r):
+                    self._init[i][j] += p[i][j]
+            self._init_n += 1
+            self._updates.append("init")
+            cells = [(i, j) for i in range(n_a) for j in range(n_r) if self.mask[i, j]]
+            best = max(cells, key=lambda c: (self._init[c[0]][c[1]], -c[0] * n_r - c[1]))
+            if self._init_n >= self.init_frames:
+                self._pin(best)
+                self._last_t = t
+            return self._estimate(best[0], best[1], self.refiner.refine(spectrum, *best), p[best[0]][best[1]])
+        dt = t - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
+        if not (math.isfinite(dt) and dt > 0):
+            dt = self.frame_period_s
+        step = self.grid.range_step_m if n_r > 1 else 0.0
+        max_cells = rate_cells(self.max_rate_m_per_s, dt, step)
+        half = (self.q - 1) // 2
+        e_new = [[math.inf] * n_r for _ in range(n_a)]
+        bp = [[(-1, -1)] * n_r for _ in range(n_a)]
+        for i2 in range(n_a):
+            for j2 in range(n_r):
+                if not self.mask[i2, j2]:
+                    continue
+                for i1 in range(max(0, i2 - half), min(n_a, i2 + half + 1)):
+                    for j1 in range(max(0, j2 - half), min(n_r, j2 + half + 1)):
+                        di, dj = i2 - i1, j2 - j1
+                        if not allowed(di, dj, self.q, max_cells, self.monotone, self.slosh_cells):
+                            continue
+                        c = self._e[i1][j1] + transition_cost(
+                            self._prev[i1][j1], p[i2][j2], di, dj, self.w, self.w_theta, self.w_tau
+                        )
+                        if c < e_new[i2][j2]:
+                            e_new[i2][j2], bp[i2][j2] = c, (i1, j1)
+        finite = [(e_new[i][j], i, j) for i in range(n_a) for j in range(n_r) if math.isfinite(e_new[i][j])]
+        if not finite:  # every cell unreachable: restart free from here
+            e_new = [[-p[i][j] if self.mask[i, j] else math.inf for j in range(n_r)] for i in range(n_a)]
+            finite = [(e_new[i][j], i, j) for i in range(n_a) for j in range(n_r) if self.mask[i, j]]
+        _, bi, bj = min(finite)
+        self._bps.append(bp)
+        self._updates.append(len(self._bps) - 1)
+        self._e, self._prev, self._last_t = e_new, p, t
+        return self._estimate(bi, bj, self.refiner.refine(spectrum, bi, bj), p[bi][bj])
+
+    def path(self) -> np.ndarray:
+        n_a, n_r = self.grid.shape
+        cells: list[tuple[int, int]] = []
+        if self._bps:
+            finite = [(self._e[i][j], i, j) for i in range(n_a) for j in range(n_r)]
+            _, i, j = min(finite)
+            cells = [(i, j)]
+            for s in range(len(self._bps) - 1, 0, -1):
+                cells.append(self._bps[s][cells[-1][0]][cells[-1][1]])
+            cells.reverse()
+        out = np.full((len(self._updates), 2), -1, dtype=np.int64)
+        for k, u in enumerate(self._updates):
+            if isinstance(u, int):
+                out[k] = cells[u]
+            elif u == "init" and self._start is not None:
+                out[k] = self._start
+        return out

@@ -1,0 +1,410 @@
+"""The paper's physics-informed tracker: a minimum-cost path through the AoA-ToF spectra, solved incrementally.
+
+Cost (the paper's)
+------------------
+A path visits one grid cell x_t = (i_t, j_t) (angle index, range index) per slot t. A transition from
+(i, j) at t to (i', j') at t + 1 costs
+
+    c = -P_t(i, j) - P_{t+1}(i', j') + w * (w_theta * |i - i'| + w_tau * |j - j'|),
+
+with w_theta = w_tau = 0.1 and w = 1 by default (so one cell of movement in either axis costs a tenth of a
+frame's peak), and is allowed only inside the Q x Q neighbourhood |i - i'|, |j - j'| <= (Q - 1) / 2
+(Q = 5). The path's cost is the sum over its transitions; the estimate at slot T is the end cell of the
+minimum-cost path over slots 0..T.
+
+Normalization
+-------------
+``normalize="max"`` (default) divides every spectrum by its maximum over the cells the tracker may use (the
+opening window when that option is on): the best cell of every frame is worth exactly -1, so the weights have
+the same meaning at every SNR, receiver gain and range, and a frame cannot dominate the path by being loud.
+``"none"`` uses P as given (for tests and for inputs that are already normalized).
+
+Incremental solution (Viterbi)
+------------------------------
+E_t(x) is the cost of the best path ending at x at slot t. With the previous normalized spectrum P_{t-1}:
+
+    E_t(x') = min_{x in N(x')} [E_{t-1}(x) - P_{t-1}(x) + w (w_theta |di| + w_tau |dj|)] - P_t(x').
+
+The penalty is separable (L1), so the Q x Q minimum is computed exactly as a 1-D minimum over range offsets
+followed by a 1-D minimum over angle offsets: 2Q shifted candidates per cell instead of Q^2, vectorized in
+numpy on preallocated strided views. Each update is O(n_angle * n_range * Q), independent of T; a back-pointer
+(flat source cell) per cell and slot is kept in a ring of ``history`` slots and :meth:`PhysicsTracker.path`
+backtracks through it. When the ring is full its oldest quarter is committed from the then-best path (the
+standard truncated traceback; survivor paths merge within a few frames, far inside the default 4096 slots),
+so memory stays bounded on endless live streams. E is shifted by its minimum every update (argmins unchanged)
+so it never grows.
+
+Start
+-----
+``reset(initial)`` with a level estimate pins the path's predecessor of slot 0 to that cell (its ``bin``, or
+the cell nearest its level): the static level before pouring is the reliable start. ``reset(None)`` (the
+default) takes the first ``init_frames`` spectra as the static pre-pour period: the estimate during it is the
+argmax of their running mean (inside the opening window), and the DP then starts from that cell.
+``init_frames=0`` starts the DP free (every cell equally likely).
+
+Beyond the paper (each an option; ``physics-paper`` in the registry turns them all off)
+-------------------------------------------------------------------------------------
+- ``max_flow_ml_per_s`` (default 150): the level cannot rise faster than the largest inflow over the opening's
+  area, v = q / (pi R^2), plus ``rate_margin_cm_per_s`` (default 5 cm/s) for slosh and ripple. The range
+  offsets allowed between two updates dt apart are capped at max(1, ceil(v dt / range_step)) cells (a
+  Markov path can only bound per-transition moves: at the default grid this is 1 cell = 2.3 mm per frame).
+- ``monotone`` (default off): while filling, the level does not fall, so a transition may move the range
+  (away from the radar) by at most ``slosh_cells`` cells (default 0: only sub-cell slosh, which the sub-bin
+  refinement follows). A per-transition tolerance, not cumulative. Only valid for filling captures.
+- ``opening_window`` (default on): the surface echo comes from inside the container's opening: cells whose
+  direction at their range falls outside it (:func:`radareye.track.base.opening_mask`) are unreachable.
+- ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
+
+Candidates
+----------
+:meth:`PhysicsTracker.update_candidates` takes the per-frame (range, angle, amplitude) candidates of a surface
+measurement stage (issue #10) instead of a spectrum: they are rasterized onto the grid
+(:func:`candidates_to_power`) so the same DP applies, and the level comes from the candidate nearest the
+tracked cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.lib.stride_tricks import as_strided
+
+from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+from radareye.estimate import LevelEstimate
+from radareye.track.base import Tracker, opening_mask, spectrum_usable
+from radareye.track.refine import RangeRefiner
+
+_INIT = -2  # marker: an update consumed by the static initialization
+_SKIP = -1  # marker: an update that gave no estimate (unusable spectrum)
+
+
+def neighbourhood(
+    q: int, range_step_m: float, dt_s: float, max_rate_m_per_s: float | None, monotone: bool, slosh_cells: int
+) -> tuple[int, int, int]:
+    """Allowed offsets of one transition: (lo, hi, ha) with range offsets dj = j' - j in [lo, hi] and angle
+    offsets |di| <= ha.
+
+    Args:
+        q: the paper's neighbourhood size Q (odd, >= 1).
+        range_step_m: grid range step [m].
+        dt_s: time between the two slots [s] (NaN or <= 0: the rate bound is not applied).
+        max_rate_m_per_s: largest level rate [m/s], None for no bound.
+        monotone: forbid the range to grow (level to fall) by more than ``slosh_cells`` cells.
+        slosh_cells: tolerance of the monotone constraint [cells].
+    """
+    h = (q - 1) // 2
+    lo, hi = -h, h
+    if max_rate_m_per_s is not None and math.isfinite(dt_s) and dt_s > 0 and range_step_m > 0:
+        n = max(1, math.ceil(max_rate_m_per_s * dt_s / range_step_m - 1e-9))
+        lo, hi = max(lo, -n), min(hi, n)
+    if monotone:
+        hi = min(hi, max(0, int(slosh_cells)))
+    return lo, hi, h
+
+
+class _MinPlus:
+    """min over the allowed window of A(x) + penalty(x -> x'), with the arg-min source, on fixed buffers.
+
+    ``step(A, lo, hi, ha)`` returns (M [n_a, n_r] float64, src [n_a, n_r] int64 flat source index) with
+    M(i', j') = min_{di in [-ha, ha], dj in [lo, hi]} A(i' - di, j' - dj) + a |di| + b |dj| (out-of-grid
+    sources excluded). Exact: the L1 penalty separates into a range pass and an angle pass.
+    """
+
+    def __init__(self, n_a: int, n_r: int, a: float, b: float) -> None:
+        self.n_a, self.n_r, self.a, self.b = n_a, n_r, float(a), float(b)
+        self._views: dict[tuple[int, int, int], tuple] = {}
+        self._ii = np.arange(n_a, dtype=np.int64)[:, None]
+        self._jj = np.arange(n_r, dtype=np.int64)[None, :]
+
+    def _buffers(self, lo: int, hi: int, ha: int) -> tuple:
+        key = (lo, hi, ha)
+        if key not in self._views:
+            n_a, n_r = self.n_a, self.n_r
+            width = hi - lo + 1
+            p1 = np.full((n_a, n_r + width - 1), np.inf)
+            v1 = as_strided(p1, shape=(n_a, n_r, width), strides=(p1.strides[0], p1.strides[1], p1.strides[1]))
+            pen1 = self.b * np.abs(hi - np.arange(width, dtype=np.float64))  # k <-> dj = hi - k
+            c1 = np.empty((n_a, n_r, width))
+            p2 = np.full((n_a + 2 * ha, n_r), np.inf)
+            v2 = as_strided(p2, shape=(n_a, n_r, 2 * ha + 1), strides=(p2.strides[0], p2.strides[1], p2.strides[0]))
+            pen2 = self.a * np.abs(ha - np.arange(2 * ha + 1, dtype=np.float64))  # k <-> di = ha - k
+            c2 = np.empty((n_a, n_r, 2 * ha + 1))
+            self._views[key] = (p1, v1, pen1, c1, p2, v2, pen2, c2)
+        return self._views[key]
+
+    def step(self, a_cost: np.ndarray, lo: int, hi: int, ha: int) -> tuple[np.ndarray, np.ndarray]:
+        p1, v1, pen1, c1, p2, v2, pen2, c2 = self._buffers(lo, hi, ha)
+        n_a, n_r = self.n_a, self.n_r
+        p1[:, hi : hi + n_r] = a_cost  # padded index of source j = j' - dj is j' + (hi - dj)
+        np.add(v1, pen1, out=c1)
+        k1 = c1.argmin(axis=2)
+        m1 = c1.min(axis=2)
+        p2[ha : ha + n_a] = m1  # padded index of source i = i' - di is i' + (ha - di)
+        np.add(v2, pen2, out=c2)
+        k2 = c2.argmin(axis=2)
+        m2 = c2.min(axis=2)
+        src_i = self._ii + (k2 - ha)
+        np.clip(src_i, 0, n_a - 1, out=src_i)
+        dj = hi - k1[src_i, self._jj]
+        src_j = self._jj - dj
+        np.clip(src_j, 0, n_r - 1, out=src_j)
+        return m2, src_i * n_r + src_j
+
+
+def candidates_to_power(
+    grid: AoaTofGrid,
+    ranges_m: np.ndarray,
+    angles_rad: np.ndarray,
+    amplitudes: np.ndarray,
+    spread_m: float,
+) -> np.ndarray:
+    """Rasterize point candidates onto ``grid``: each candidate puts a triangular ridge of half-width
+    ``spread_m`` along range, peaked at its range with its amplitude, into the angle cell nearest its angle
+    (the maximum where ridges overlap).
+
+    Args:
+        ranges_m, angles_rad, amplitudes: float [C] each (one-way range [m], angle from boresight [rad],
+            linear amplitude >= 0).
+        spread_m: half-width of the ridge [m] (e.g. the range resolution).
+    Returns:
+        float64 [n_angle, n_range].
+    """
+    out = np.zeros(grid.shape)
+    ranges = np.asarray(grid.ranges_m, dtype=np.float64)
+    angles = np.asarray(grid.angles_rad, dtype=np.float64)
+    for r, a, amp in zip(np.atleast_1d(ranges_m), np.atleast_1d(angles_rad), np.atleast_1d(amplitudes), strict=True):
+        if not (math.isfinite(r) and math.isfinite(a) and math.isfinite(amp)):
+            continue
+        i = int(np.argmin(np.abs(angles - a)))
+        ridge = float(amp) * np.clip(1.0 - np.abs(ranges - r) / spread_m, 0.0, None)
+        np.maximum(out[i], ridge, out=out[i])
+    return out
+
+
+class PhysicsTracker(Tracker):
+    """The paper's min-cost path tracker, incremental, with optional physics priors (module docstring).
+
+    Args:
+        grid, geometry: see :class:`radareye.track.base.Tracker`.
+        q: neighbourhood size Q (odd).
+        w, w_theta, w_tau: penalty weights (cost per cell of angle / range movement is w * w_theta / w * w_tau).
+        normalize: ``"max"`` or ``"none"``.
+        init_frames: static frames used to find the start when ``reset(None)``; 0 = free start.
+        max_flow_ml_per_s: largest inflow [ml/s] for the rate bound; None = no bound.
+        rate_margin_cm_per_s: extra rate allowed for slosh and ripple [cm/s].
+        monotone: filling is monotone (see the module docstring); ``slosh_cells`` its tolerance.
+        opening_window: restrict the path to cells inside the container's opening.
+        refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
+        history: back-pointer slots kept for :meth:`path` (ring buffer).
+        frame_period_s: time between updates used for the rate bound when spectra carry no usable time.
+    """
+
+    def __init__(
+        self,
+        grid: AoaTofGrid,
+        geometry: MountGeometry,
+        q: int = 5,
+        w: float = 1.0,
+        w_theta: float = 0.1,
+        w_tau: float = 0.1,
+        normalize: str = "max",
+        init_frames: int = 10,
+        max_flow_ml_per_s: float | None = 150.0,
+        rate_margin_cm_per_s: float = 5.0,
+        monotone: bool = False,
+        slosh_cells: int = 0,
+        opening_window: bool = True,
+        refine: str | None = "parabolic",
+        history: int = 4096,
+        frame_period_s: float = 0.02,
+    ) -> None:
+        super().__init__(grid, geometry)
+        if q < 1 or q % 2 == 0:
+            raise ValueError(f"q (the neighbourhood size Q) must be odd and >= 1, got {q}")
+        if normalize not in ("max", "none"):
+            raise ValueError(f"normalize must be 'max' or 'none', got {normalize!r}")
+        if history < 8:
+            raise ValueError(f"history must be >= 8 slots, got {history}")
+        self.q, self.w, self.w_theta, self.w_tau = int(q), float(w), float(w_theta), float(w_tau)
+        self.normalize = normalize
+        self.init_frames = int(init_frames)
+        self.max_flow_ml_per_s = max_flow_ml_per_s
+        self.rate_margin_cm_per_s = float(rate_margin_cm_per_s)
+        self.monotone = bool(monotone)
+        self.slosh_cells = int(slosh_cells)
+        self.opening_window = bool(opening_window)
+        self.refine = refine
+        self.refiner = RangeRefiner(refine, grid, geometry)
+        self.history = int(history)
+        self.frame_period_s = float(frame_period_s)
+        n_a, n_r = grid.shape
+        self._n_a, self._n_r = n_a, n_r
+        self._step_m = grid.range_step_m if n_r > 1 else 0.0
+        if max_flow_ml_per_s is None:
+            self.max_rate_m_per_s: float | None = None
+        else:
+            area_m2 = math.pi * geometry.container_radius_m**2
+            self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
+        self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
+        self._mask_cost = np.where(self.mask, 0.0, np.inf)
+        self._minplus = _MinPlus(n_a, n_r, self.w * self.w_theta, self.w * self.w_tau)
+        self._bp_dtype = np.int16 if n_a * n_r < 2**15 else np.int32
+        self.reset(None)
+
+    # ---- state ----------------------------------------------------------------------------------------
+    def reset(self, initial: LevelEstimate | None = None) -> None:
+        self._bp = np.zeros((self.history, self._n_a, self._n_r), dtype=self._bp_dtype)
+        self._updates: list[int] = []  # per update: DP slot, _INIT or _SKIP
+        self._committed: list[int] = []  # flat cells of slots 0.._base-1
+        self._base = 0  # first slot not committed
+        self._slot = -1  # last DP slot
+        self._last_t = math.nan
+        self._init_sum: np.ndarray | None = None
+        self._init_count = 0
+        self._init_cell: int | None = None
+        self._prev = np.zeros((self._n_a, self._n_r))
+        self.refiner.reset()
+        start = self._initial_cell(initial)
+        if start is not None:
+            self._seed(self._nearest_allowed(start))
+        elif self.init_frames > 0:
+            self._e = None  # DP starts after the static initialization
+            self._init_sum = np.zeros((self._n_a, self._n_r))
+        else:
+            self._e = self._mask_cost.copy()  # free start
+
+    def _nearest_allowed(self, cell: tuple[int, int]) -> int:
+        i, j = cell
+        if self.mask[i, j]:
+            return i * self._n_r + j
+        ii, jj = np.nonzero(self.mask)
+        k = int(np.argmin((ii - i) ** 2 + (jj - j) ** 2))
+        return int(ii[k]) * self._n_r + int(jj[k])
+
+    def _seed(self, flat: int) -> None:
+        """Pin the predecessor of the next slot to cell ``flat`` (E = 0 there, inf elsewhere; P_prev = 0)."""
+        self._e = np.full((self._n_a, self._n_r), np.inf)
+        self._e.flat[flat] = 0.0
+        self._prev = np.zeros((self._n_a, self._n_r))
+        self._init_cell = flat
+
+    # ---- updates --------------------------------------------------------------------------------------
+    def _normalized(self, power: np.ndarray) -> np.ndarray | None:
+        p = np.asarray(power, dtype=np.float64)
+        if not spectrum_usable(p):
+            return None
+        if self.normalize == "max":
+            peak = float(p[self.mask].max()) if self.opening_window else float(p.max())
+            if not peak > 0:
+                return None
+            p = p / peak
+        return p
+
+    def update(self, spectrum: Spectrum) -> LevelEstimate:
+        """One spectrum -> the end of the current best path, refined; NaN for an unusable spectrum."""
+        power = self._check(spectrum)
+        p = self._normalized(power)
+        if p is None:
+            self._updates.append(_SKIP)
+            return LevelEstimate.none()
+        cell, conf = self._advance(p, spectrum.time_s)
+        i, j = divmod(cell, self._n_r)
+        return self._estimate(i, j, self.refiner.refine(spectrum, i, j), conf)
+
+    def update_candidates(
+        self,
+        ranges_m: np.ndarray,
+        angles_rad: np.ndarray,
+        amplitudes: np.ndarray,
+        time_s: float,
+        spread_m: float = 0.0416,
+    ) -> LevelEstimate:
+        """One frame of surface-measurement candidates -> level estimate (see the module docstring).
+
+        Args:
+            ranges_m, angles_rad, amplitudes: float [C] (one-way range [m], angle [rad], linear amplitude).
+            time_s: frame time [s].
+            spread_m: half-width of each candidate's ridge on the grid [m] (default: one 4.16 cm range bin).
+        Returns:
+            the estimate, with the level of the candidate nearest the tracked cell (NaN with no candidates).
+        """
+        ranges_m = np.atleast_1d(np.asarray(ranges_m, dtype=np.float64))
+        p = self._normalized(candidates_to_power(self.grid, ranges_m, angles_rad, amplitudes, spread_m))
+        if p is None:
+            self._updates.append(_SKIP)
+            return LevelEstimate.none()
+        cell, conf = self._advance(p, time_s)
+        i, j = divmod(cell, self._n_r)
+        r_cell = float(self.grid.ranges_m[j])
+        k = int(np.argmin(np.abs(ranges_m - r_cell)))
+        r = float(ranges_m[k]) if abs(ranges_m[k] - r_cell) <= spread_m else r_cell
+        return self._estimate(i, j, r, conf)
+
+    def _advance(self, p: np.ndarray, time_s: float) -> tuple[int, float]:
+        """Consume a normalized spectrum; returns (flat cell of the estimate, confidence)."""
+        if self._e is None:  # static initialization
+            self._init_sum += p
+            self._init_count += 1
+            self._updates.append(_INIT)
+            mean = np.where(self.mask, self._init_sum, -np.inf)
+            cell = int(np.argmax(mean))
+            if self._init_count >= self.init_frames:
+                self._seed(cell)
+                self._last_t = float(time_s)
+            return cell, float(p.flat[cell])
+        dt = float(time_s) - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
+        if not (math.isfinite(dt) and dt > 0):
+            dt = self.frame_period_s
+        lo, hi, ha = neighbourhood(self.q, self._step_m, dt, self.max_rate_m_per_s, self.monotone, self.slosh_cells)
+        m, src = self._minplus.step(self._e - self._prev, lo, hi, ha)
+        e = m - p
+        e += self._mask_cost
+        best = int(np.argmin(e))
+        if not math.isfinite(e.flat[best]):  # every cell unreachable: restart free from here
+            e = self._mask_cost - p
+            best = int(np.argmin(e))
+        e -= e.flat[best]
+        if self._slot + 1 - self._base >= self.history:  # the ring is full: commit its oldest quarter
+            self._commit(self.history // 4)
+        self._slot += 1
+        slot = self._slot
+        self._bp[slot % self.history] = src
+        self._e, self._prev = e, p
+        self._last_t = float(time_s)
+        self._updates.append(slot)
+        return best, float(p.flat[best])
+
+    # ---- path -----------------------------------------------------------------------------------------
+    def _backtrack(self) -> list[int]:
+        """Flat cells of slots _base.._slot of the current best path."""
+        if self._slot < self._base:
+            return []
+        cell = int(np.argmin(self._e))
+        out = [cell]
+        for s in range(self._slot, self._base, -1):
+            cell = int(self._bp[s % self.history].flat[cell])
+            out.append(cell)
+        out.reverse()
+        return out
+
+    def _commit(self, n: int) -> None:
+        cells = self._backtrack()
+        self._committed.extend(cells[:n])
+        self._base += n
+
+    def path(self) -> np.ndarray:
+        """int64 [T, 2] (angle index, range index) of the current best path at every update so far:
+        the static start cell for initialization frames, (-1, -1) for updates without an estimate."""
+        slots = self._committed + self._backtrack()
+        out = np.full((len(self._updates), 2), -1, dtype=np.int64)
+        init = self._init_cell
+        for k, s in enumerate(self._updates):
+            if s >= 0:
+                cell = slots[s]
+            elif s == _INIT and init is not None:
+                cell = init
+            else:
+                continue
+            out[k] = divmod(cell, self._n_r)
+        return out

@@ -1,0 +1,84 @@
+"""Sub-cell range refinement at the cell a tracker chose, on top of :mod:`radareye.dsp.refine`.
+
+Methods (``refine=`` option of the trackers):
+
+- ``None``: the cell's grid range (resolution = the grid's range step, 2.3 mm at the default grid).
+- ``"parabolic"`` (default): 3-point parabola through the spectrum along range at the tracked cell
+  (:func:`radareye.dsp.refine.parabolic_peak` on ``spectrum.power[i]``); costs about a microsecond, needs
+  nothing but the spectrum. At the edge of the grid or off a local maximum it returns the cell's range.
+- ``"zoom"`` / ``"ml"``: :func:`radareye.dsp.refine.refine_range` on the received vector ``spectrum.r``
+  (zoom DFT around the cell's range + parabola; ``ml`` adds Newton steps to the maximum-likelihood range),
+  after removing the array phase of the surface echo's direction (``-tilt_rad``). They need the sampled
+  frequencies: :meth:`RangeRefiner.set_waveform` (the pipeline calls it). Tens of microseconds.
+- ``"phase"``: :class:`radareye.dsp.refine.PhaseRangeTracker`: inter-frame phase anchored by the ML range,
+  valid while the surface moves less than lambda/4 per frame (stateful; reset with the tracker).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from radareye.dsp import geometry as _geo
+from radareye.dsp import refine as _dsp
+from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+
+REFINE_METHODS = (None, "parabolic", "zoom", "ml", "phase")
+
+
+class RangeRefiner:
+    """Range [m] of the echo at a tracked cell, refined below the grid step.
+
+    Args:
+        method: one of :data:`REFINE_METHODS`.
+        grid: the spectra's grid.
+        geometry: mounting geometry (the surface echo's direction for the array-phase removal).
+    """
+
+    def __init__(self, method: str | None, grid: AoaTofGrid, geometry: MountGeometry) -> None:
+        if method not in REFINE_METHODS:
+            raise ValueError(f"unknown refinement {method!r}; choose one of {REFINE_METHODS}")
+        self.method = method
+        self.grid = grid
+        self.geometry = geometry
+        self._ranges = np.asarray(grid.ranges_m, dtype=np.float64)
+        self.freqs_hz: np.ndarray | None = None
+        self.spacing_m: float | None = None
+        self._phase: _dsp.PhaseRangeTracker | None = None
+
+    def set_waveform(self, freqs_hz: np.ndarray, spacing_m: float) -> None:
+        """Sampled RF frequencies [K] (``cfg.freqs_hz``) and the RX spacing [m], for zoom/ml/phase."""
+        self.freqs_hz = np.asarray(freqs_hz, dtype=np.float64)
+        self.spacing_m = float(spacing_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self._phase = _dsp.PhaseRangeTracker(self.freqs_hz) if self.freqs_hz is not None else None
+
+    def _grid_range(self, power_row: np.ndarray, j: int) -> float:
+        frac, _ = _dsp.parabolic_peak(power_row, j)
+        return float(np.interp(frac, np.arange(self._ranges.shape[0]), self._ranges))
+
+    def refine(self, spectrum: Spectrum, i: int, j: int) -> float:
+        """Refined one-way range [m] of the echo at cell (i, j) of ``spectrum``."""
+        if self.method is None:
+            return float(self._ranges[j])
+        row = np.asarray(spectrum.power[i])
+        coarse = self._grid_range(row, j)
+        if self.method == "parabolic":
+            return coarse
+        if self.freqs_hz is None or self.spacing_m is None:
+            raise ValueError(f"refine={self.method!r} needs the waveform: call set_waveform(cfg.freqs_hz, spacing_m)")
+        x = np.asarray(spectrum.r)
+        angle = _geo.surface_angle_rad(self.geometry)
+        if angle != 0.0:
+            x = _dsp.derotate_angle(x, self.freqs_hz, angle, self.spacing_m)
+        if self.method == "phase":
+            assert self._phase is not None
+            r = self._phase.update(x, coarse)
+        else:
+            r = _dsp.refine_range(x, self.freqs_hz, coarse, method=self.method)
+        # A refinement that ran off (noise at low SNR) must not move the estimate out of the tracked cell's lobe.
+        step = abs(self.grid.range_step_m) if self._ranges.shape[0] > 1 else math.inf
+        return r if math.isfinite(r) and abs(r - coarse) <= max(3.0 * step, 0.01) else coarse
