@@ -1,0 +1,246 @@
+"""SceneState -> triangle meshes, for the ray-tracing synthesizer (:mod:`sim.echo.sionna_rt`).
+
+Every reflector of a :class:`sim.state.SceneState` becomes one :class:`MeshPart`: world-frame vertices [m],
+triangles, a ``sim.materials`` name and a slab thickness [m]. The layout (which parts exist and how many
+vertices each has) is fixed by a :class:`MeshLayout`, so that a sequence of frames keeps the same objects
+with the same vertex counts: only vertex positions change. A part that a frame does not have (no source
+container, fewer gripper boxes than slots, an empty container's liquid) is *parked*: the same mesh moved
+:data:`PARK_OFFSET_M` away, where no ray reaches it. This is what lets the ray tracer update vertex buffers
+in place instead of rebuilding (and recompiling) its scene.
+
+Geometry (all thin sheets; the ray tracer models each sheet as a slab of ``thickness_m``):
+
+- containers (target and source): an open cylinder at the mid-wall radius ``inner_radius + wall/2`` from
+  the outer bottom to the rim, plus the bottom disc at ``z = -wall/2`` (container frame), ``segments``
+  facets around;
+- the liquid: a disc filling the container's inner cross-section at ``level_m``, tilted to
+  ``surface_normal`` (the disc's rim lies exactly on the inner wall: the intersection ellipse of the tilted
+  plane with the cylinder); parked when the level is below :data:`MIN_LEVEL_M`;
+- gripper boxes: closed boxes (8 vertices, 12 triangles);
+- the table: a square of half size ``table_half_size_m`` at ``table_z_m`` centred under the target.
+
+The falling stream is not meshed (a few-mm water column is far below the ray-optics scale at 5 mm
+wavelength; the synthesizers model it analytically).
+
+Meshes are built with ``trimesh`` (imported lazily); :func:`write_ply` writes a part as a binary PLY file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sim.state import Box, Container, Liquid, Pose, SceneState
+
+#: Where parked parts go [m]: far below the table, outside every ray's reach.
+PARK_OFFSET_M: np.ndarray = np.array([0.0, 0.0, -1000.0])
+#: A liquid below this level [m] is parked (it would coincide with the bottom sheet).
+MIN_LEVEL_M: float = 1e-3
+#: Slab thickness given to the liquid [m]: lossy water is opaque well within 1 cm (0.16 mm power depth).
+LIQUID_THICKNESS_M: float = 0.02
+#: Thickness of the table top [m] (wood).
+TABLE_THICKNESS_M: float = 0.02
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """One reflector as a triangle mesh.
+
+    Attributes:
+        name: unique object name (``target``, ``liquid``, ``source``, ``gripper0``.., ``table``).
+        role: what it is (``target``, ``liquid``, ``source``, ``gripper``, ``table``).
+        vertices_m: float64 [V, 3] world-frame vertex positions [m].
+        faces: int64 [F, 3] vertex indices of each triangle.
+        material: a ``sim.materials`` name (``water``, ``glass``, ``aluminium``, ``wood``, ...).
+        thickness_m: slab thickness the ray tracer gives the sheet [m].
+        parked: True when the part is not in this frame and was moved :data:`PARK_OFFSET_M` away.
+    """
+
+    name: str
+    role: str
+    vertices_m: np.ndarray
+    faces: np.ndarray
+    material: str
+    thickness_m: float
+    parked: bool = False
+
+
+@dataclass(frozen=True)
+class MeshLayout:
+    """The fixed set of parts a sequence of frames uses (see module docstring).
+
+    ``segments`` facets around each cylinder; ``num_gripper_slots`` boxes (extra slots are parked);
+    ``table_half_size_m`` half the table square's side [m]; ``table_material`` its ``sim.materials`` name.
+    """
+
+    segments: int = 48
+    num_gripper_slots: int = 3
+    table_half_size_m: float = 0.4
+    table_material: str = "wood"
+
+    def __post_init__(self) -> None:
+        if self.segments < 8:
+            raise ValueError(f"MeshLayout.segments must be >= 8, got {self.segments}")
+        if self.num_gripper_slots < 0:
+            raise ValueError(f"MeshLayout.num_gripper_slots must be >= 0, got {self.num_gripper_slots}")
+        if not self.table_half_size_m > 0:
+            raise ValueError(f"MeshLayout.table_half_size_m must be > 0, got {self.table_half_size_m}")
+
+    @staticmethod
+    def for_state(state: SceneState, **options: object) -> MeshLayout:
+        """A layout with at least as many gripper slots as ``state`` has boxes."""
+        slots = max(int(options.pop("num_gripper_slots", 3)), len(state.gripper))  # type: ignore[call-overload]
+        return MeshLayout(num_gripper_slots=slots, **options)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Local-frame meshes
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _disc(radius_m: float, z_m: float, segments: int) -> tuple[np.ndarray, np.ndarray]:
+    """A flat disc in the z = z_m plane: a centre vertex and ``segments`` rim vertices (fan triangles)."""
+    phi = np.arange(segments) * (2 * np.pi / segments)
+    rim = np.stack([radius_m * np.cos(phi), radius_m * np.sin(phi), np.full(segments, z_m)], axis=1)
+    vertices = np.vstack([[0.0, 0.0, z_m], rim])
+    i = np.arange(segments)
+    faces = np.stack([np.zeros(segments, int), 1 + i, 1 + (i + 1) % segments], axis=1)
+    return vertices, faces
+
+
+def container_local_mesh(container: Container, segments: int) -> tuple[np.ndarray, np.ndarray]:
+    """Open cylinder + bottom disc in the container's frame: vertices [2 + 3*segments, 3] [m], faces [F, 3].
+
+    The wall sheet sits at the mid-wall radius from the mid-bottom (``z = -wall/2``) to the rim
+    (``z = inner_height``); the origin is the centre of the inner bottom (``sim.state.Container``).
+    """
+    if container.inner_radius_m <= 0 or container.inner_height_m <= 0 or container.wall_thickness_m < 0:
+        raise ValueError(
+            f"container {container.name!r}: inner_radius_m, inner_height_m must be > 0 and wall_thickness_m >= 0"
+        )
+    r_m = container.inner_radius_m + 0.5 * container.wall_thickness_m
+    z0_m = -0.5 * container.wall_thickness_m
+    bottom_v, bottom_f = _disc(r_m, z0_m, segments)
+    phi = np.arange(segments) * (2 * np.pi / segments)
+    top = np.stack([r_m * np.cos(phi), r_m * np.sin(phi), np.full(segments, container.inner_height_m)], axis=1)
+    vertices = np.vstack([bottom_v, top])
+    i = np.arange(segments)
+    lo, lo_next = 1 + i, 1 + (i + 1) % segments
+    hi, hi_next = lo + segments, lo_next + segments
+    wall = np.concatenate([np.stack([lo, lo_next, hi_next], 1), np.stack([lo, hi_next, hi], 1)])
+    return vertices, np.concatenate([bottom_f, wall])
+
+
+def liquid_local_mesh(container: Container, liquid: Liquid, segments: int) -> tuple[np.ndarray, np.ndarray]:
+    """The liquid surface disc in the container's frame: vertices [1 + segments, 3] [m], faces [segments, 3].
+
+    The plane passes through the axis at ``level_m`` with the (world) ``surface_normal`` expressed in the
+    container frame; rim vertices lie on the inner wall (radius ``inner_radius_m``).
+    """
+    n = np.asarray(liquid.surface_normal, float) @ container.pose.rotation  # world -> container frame
+    norm = float(np.linalg.norm(n))
+    if not norm > 0 or n[2] / norm < 0.2:
+        raise ValueError(f"liquid surface_normal {liquid.surface_normal} is tilted more than ~78 deg from the axis")
+    n = n / norm
+    vertices, faces = _disc(container.inner_radius_m, 0.0, segments)
+    vertices[:, 2] = liquid.level_m - (n[0] * vertices[:, 0] + n[1] * vertices[:, 1]) / n[2]
+    return vertices, faces
+
+
+def box_local_mesh(box: Box) -> tuple[np.ndarray, np.ndarray]:
+    """A closed box centred at the origin of its frame: vertices [8, 3] [m], faces [12, 3] (outward)."""
+    import trimesh
+
+    half = np.asarray(box.half_extents_m, float)
+    if half.shape != (3,) or not np.all(half > 0):
+        raise ValueError(f"box {box.name!r}: half_extents_m must be 3 positive values, got {box.half_extents_m}")
+    mesh = trimesh.creation.box(extents=2 * half)
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+
+
+def table_world_mesh(state: SceneState, half_size_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The table top: a square [4, 3] at ``table_z_m`` centred under the target, faces [2, 3]."""
+    cx, cy = state.target.pose.position_m[:2]
+    s = half_size_m
+    z = state.table_z_m
+    vertices = np.array([[cx - s, cy - s, z], [cx + s, cy - s, z], [cx + s, cy + s, z], [cx - s, cy + s, z]])
+    return vertices, np.array([[0, 1, 2], [0, 2, 3]])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Scene -> parts
+# ---------------------------------------------------------------------------------------------------------
+
+_PARKED_CONTAINER = Container(
+    name="parked",
+    pose=Pose(np.zeros(3), np.eye(3)),
+    inner_radius_m=0.04,
+    inner_height_m=0.1,
+    wall_thickness_m=0.002,
+    material="glass",
+)
+
+
+def _placed(pose: Pose, local_m: np.ndarray, parked: bool) -> np.ndarray:
+    world = pose.to_world(local_m)
+    return world + PARK_OFFSET_M if parked else world
+
+
+def scene_parts(state: SceneState, layout: MeshLayout, source_material: str | None = None) -> list[MeshPart]:
+    """All parts of ``state`` in the fixed order and vertex counts of ``layout``.
+
+    Order: ``table``, ``target``, ``liquid``, ``source``, ``gripper0`` .. ``gripper{N-1}``. A missing source
+    container is parked with a default shape and ``source_material`` (default: ``glass``). Raises
+    ``ValueError`` when the state has more gripper boxes than the layout has slots.
+    """
+    if len(state.gripper) > layout.num_gripper_slots:
+        raise ValueError(
+            f"frame {state.frame}: {len(state.gripper)} gripper boxes but the mesh layout has "
+            f"{layout.num_gripper_slots} slots (build the layout with MeshLayout.for_state)"
+        )
+    seg = layout.segments
+    parts: list[MeshPart] = []
+
+    tv, tf = table_world_mesh(state, layout.table_half_size_m)
+    parts.append(MeshPart("table", "table", tv, tf, layout.table_material, TABLE_THICKNESS_M))
+
+    target = state.target
+    cv, cf = container_local_mesh(target, seg)
+    parts.append(
+        MeshPart("target", "target", _placed(target.pose, cv, False), cf, target.material, target.wall_thickness_m)
+    )
+
+    liquid = state.liquid
+    empty = liquid.level_m < MIN_LEVEL_M
+    level = Liquid(max(liquid.level_m, MIN_LEVEL_M), liquid.material, liquid.surface_normal)
+    lv, lf = liquid_local_mesh(target, level, seg)
+    parts.append(MeshPart("liquid", "liquid", _placed(target.pose, lv, empty), lf, liquid.material, LIQUID_THICKNESS_M))
+
+    source = state.source
+    parked = source is None
+    shape = _PARKED_CONTAINER if source is None else source
+    material = shape.material if source is not None else (source_material or _PARKED_CONTAINER.material)
+    sv, sf = container_local_mesh(shape, seg)
+    parts.append(
+        MeshPart("source", "source", _placed(shape.pose, sv, parked), sf, material, shape.wall_thickness_m, parked)
+    )
+
+    for k in range(layout.num_gripper_slots):
+        parked = k >= len(state.gripper)
+        box = state.gripper[k] if not parked else Box("parked", Pose(np.zeros(3), np.eye(3)), np.full(3, 0.01), "")
+        bv, bf = box_local_mesh(box)
+        mat = box.material if not parked else "aluminium"
+        parts.append(MeshPart(f"gripper{k}", "gripper", _placed(box.pose, bv, parked), bf, mat, 0.005, parked))
+    return parts
+
+
+def write_ply(part: MeshPart, path: str | Path) -> Path:
+    """Write ``part`` as a binary PLY triangle mesh (vertices in metres, world frame); returns the path."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices=part.vertices_m, faces=part.faces, process=False)
+    path = Path(path)
+    path.write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary"))
+    return path

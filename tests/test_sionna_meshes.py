@@ -1,0 +1,111 @@
+"""sim.meshes: SceneState -> triangle meshes with a fixed layout (no Sionna needed)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sim.meshes import (
+    PARK_OFFSET_M,
+    MeshLayout,
+    container_local_mesh,
+    liquid_local_mesh,
+    scene_parts,
+    write_ply,
+)
+from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
+
+R_DOWN = np.diag([1.0, -1.0, -1.0])  # radar x = world x, boresight = world -z
+
+
+def rot_y(angle_rad: float) -> np.ndarray:
+    c, s = np.cos(angle_rad), np.sin(angle_rad)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def make_state(
+    level_m: float = 0.05, source: bool = True, n_boxes: int = 2, normal: np.ndarray | None = None
+) -> SceneState:
+    target = Container("target", Pose(np.array([0.01, -0.02, 0.003]), rot_y(0.05)), 0.04, 0.1, 0.002, "glass")
+    src = Container("source", Pose(np.array([0.09, 0.0, 0.16]), rot_y(-1.0)), 0.035, 0.1, 0.0005, "pet")
+    boxes = tuple(
+        Box(f"b{k}", Pose(np.array([0.15, 0.03 * k, 0.22]), rot_y(-1.0)), np.array([0.03, 0.01, 0.02]), "aluminium")
+        for k in range(n_boxes)
+    )
+    liquid = Liquid(level_m, "water", np.array([0.0, 0.0, 1.0]) if normal is None else normal)
+    return SceneState(
+        3, 0.06, Pose(np.array([0.0, 0.0, 0.35]), R_DOWN), target, liquid, 0.0, src if source else None, 100.0,
+        boxes, Stream.empty(), Truth(level_m * 100, 0.0, True),
+    )  # fmt: skip
+
+
+def test_liquid_disc_lies_on_the_tilted_plane_and_the_inner_wall() -> None:
+    state = make_state()
+    normal = np.array([0.2, -0.1, 1.0]) / np.linalg.norm([0.2, -0.1, 1.0])
+    liquid = Liquid(0.04, "water", normal)
+    v, f = liquid_local_mesh(state.target, liquid, 32)
+    world = state.target.pose.to_world(v)
+    centre_world = state.target.pose.to_world(np.array([0.0, 0.0, 0.04]))
+    # every vertex on the plane through the axis point at level_m with the world normal
+    np.testing.assert_allclose((world - centre_world) @ normal, 0.0, atol=1e-12)
+    # rim vertices on the inner wall (radius in the container frame), centre on the axis
+    np.testing.assert_allclose(np.hypot(v[1:, 0], v[1:, 1]), state.target.inner_radius_m, rtol=1e-12)
+    np.testing.assert_allclose(v[0], [0.0, 0.0, 0.04], atol=1e-15)
+    assert f.shape == (32, 3) and f.max() == 32
+
+
+def test_container_mesh_spans_bottom_to_rim_at_mid_wall() -> None:
+    c = make_state().target
+    v, f = container_local_mesh(c, 24)
+    r = np.hypot(v[:, 0], v[:, 1])
+    np.testing.assert_allclose(r[1:], c.inner_radius_m + c.wall_thickness_m / 2, rtol=1e-12)
+    assert v[:, 2].min() == pytest.approx(-c.wall_thickness_m / 2)
+    assert v[:, 2].max() == pytest.approx(c.inner_height_m)
+    assert v.shape == (1 + 2 * 24, 3)
+    assert f.shape == (24 + 2 * 24, 3)
+
+
+def test_layout_keeps_parts_and_vertex_counts_and_parks_missing_ones() -> None:
+    layout = MeshLayout(segments=16, num_gripper_slots=3)
+    full = scene_parts(make_state(), layout)
+    sparse = scene_parts(make_state(level_m=0.0, source=False, n_boxes=1), layout)
+    assert [p.name for p in full] == [p.name for p in sparse]
+    assert [p.name for p in full] == ["table", "target", "liquid", "source", "gripper0", "gripper1", "gripper2"]
+    for a, b in zip(full, sparse, strict=True):
+        assert a.vertices_m.shape == b.vertices_m.shape and np.array_equal(a.faces, b.faces)
+    by_name = {p.name: p for p in sparse}
+    for name in ("liquid", "source", "gripper1", "gripper2"):
+        assert by_name[name].vertices_m[:, 2].max() < PARK_OFFSET_M[2] / 2, name
+    assert by_name["source"].parked and by_name["gripper2"].parked and not by_name["gripper0"].parked
+    # the present parts stay in the room (within 1 m of the origin)
+    for name in ("table", "target", "gripper0"):
+        assert np.abs(by_name[name].vertices_m).max() < 1.0, name
+
+
+def test_too_many_boxes_for_the_layout_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="3 gripper boxes but the mesh layout has 2 slots"):
+        scene_parts(make_state(n_boxes=3), MeshLayout(num_gripper_slots=2))
+    assert MeshLayout.for_state(make_state(n_boxes=5)).num_gripper_slots == 5
+
+
+def test_ply_round_trip_through_trimesh(tmp_path) -> None:
+    import trimesh
+
+    part = scene_parts(make_state(), MeshLayout(segments=12))[3]
+    path = write_ply(part, tmp_path / "source.ply")
+    mesh = trimesh.load(path, process=False)
+    np.testing.assert_allclose(mesh.vertices, part.vertices_m, atol=1e-12)
+    np.testing.assert_array_equal(mesh.faces, part.faces)
+
+
+def test_importing_the_sionna_module_loads_no_simulator() -> None:
+    code = (
+        "import sys, sim.echo, sim.echo.base, sim.echo.sionna_rt, sim.meshes;"
+        "bad = [m for m in ('sionna', 'sionna.rt', 'mitsuba', 'drjit', 'trimesh') if m in sys.modules];"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
