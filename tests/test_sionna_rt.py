@@ -1,0 +1,170 @@
+"""SionnaSynthesizer: ray-traced paths checked against the image method, array phases, Doppler, layout.
+
+Runs Sionna RT on the CPU (Dr.Jit LLVM); skipped with the import error when Sionna RT cannot be loaded.
+One synthesizer is shared per option set so the JIT compilation (~1-2 s) is paid once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from radareye.config import default_config
+from radareye.constants import C_M_PER_S
+from sim import materials
+from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
+
+pytestmark = pytest.mark.slow
+
+R_DOWN = np.diag([1.0, -1.0, -1.0])  # radar x = world x, boresight = world -z
+
+
+def _sionna_or_skip():
+    try:
+        from sim.echo.sionna_rt import import_sionna
+
+        return import_sionna()
+    except Exception as exc:  # ImportError, or the LLVM backend failing to load
+        pytest.skip(f"sionna-rt cannot be imported on this machine: {type(exc).__name__}: {exc}")
+
+
+def basis_with_z(n: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``n``."""
+    z = n / np.linalg.norm(n)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def make_state(
+    frame: int = 0,
+    radar_z_m: float = 0.5,
+    target_x_m: float = 0.3,
+    table_z_m: float = 0.0,
+    boxes: tuple[Box, ...] = (),
+    source: Container | None = None,
+    level_m: float = 0.05,
+) -> SceneState:
+    target = Container(
+        "target", Pose(np.array([target_x_m, 0.0, table_z_m + 0.002]), np.eye(3)), 0.04, 0.1, 0.002, "glass"
+    )
+    return SceneState(
+        frame, 0.02 * frame, Pose(np.array([0.0, 0.0, radar_z_m]), R_DOWN), target, Liquid(level_m, "water"),
+        table_z_m, source, 0.0, boxes, Stream.empty(), Truth(100 * level_m, 0.0, False),
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return default_config()
+
+
+@pytest.fixture(scope="module")
+def traced_metal_table(cfg):
+    """Ray-traced paths only, the table made of aluminium (a large flat reflector under the radar)."""
+    _sionna_or_skip()
+    from sim.echo.sionna_rt import SionnaSynthesizer
+
+    return SionnaSynthesizer(cfg, analytic=False, table_material="aluminium")
+
+
+def image_method_amplitude(cfg, material: str, range_m: float) -> complex:
+    """A flat reflector at normal incidence seen by isotropic antennas: Gamma lambda / (4 pi 2R)."""
+    return materials.normal_reflection(material, cfg.center_freq_hz) * cfg.wavelength_m / (4 * np.pi * 2 * range_m)
+
+
+def shortest(echoes, label: str) -> int:
+    idx = [i for i, lbl in enumerate(echoes.label) if lbl == label]
+    assert idx, f"no {label!r} path among {sorted(set(echoes.label))}"
+    return idx[int(np.argmin(echoes.delay_s[idx]))]
+
+
+@pytest.mark.parametrize("height_m", [0.3, 0.5, 0.8])
+def test_flat_plate_under_the_radar_matches_the_image_method(cfg, traced_metal_table, height_m) -> None:
+    e = traced_metal_table.traced_echoes(make_state(radar_z_m=height_m))
+    k = shortest(e, "table")  # the specular path is the shortest path to a plane
+    range_m = e.delay_s[k] * C_M_PER_S / 2
+    assert abs(range_m - height_m) < 0.5e-3 and abs(range_m - height_m) < 1e-6  # float32 geometry: ~1e-7 m
+    expected = image_method_amplitude(cfg, "aluminium", height_m)
+    assert abs(e.amplitude[k]) == pytest.approx(abs(expected), rel=1e-4)  # measured: 4e-8 relative
+    assert np.angle(e.amplitude[k] / expected) == pytest.approx(0.0, abs=1e-3)
+    np.testing.assert_allclose(e.direction[k], [0.0, 0.0, 1.0], atol=1e-5)
+    assert e.velocity_m_per_s[k] == 0.0
+
+
+def test_wood_table_reflection_follows_its_fresnel_coefficient(cfg) -> None:
+    """The ITU wood slab (2 cm): Sionna's slab model vs sim.materials' slab formula (Fabry-Perot)."""
+    _sionna_or_skip()
+    from sim.echo.sionna_rt import SionnaSynthesizer
+    from sim.meshes import TABLE_THICKNESS_M
+
+    synth = SionnaSynthesizer(cfg, analytic=False, table_material="wood", diffraction=False, edge_diffraction=False)
+    e = synth.traced_echoes(make_state(radar_z_m=0.5))
+    k = shortest(e, "table")
+    refl, _ = materials.slab_reflection_transmission("wood", TABLE_THICKNESS_M, cfg.center_freq_hz)
+    expected = refl * cfg.wavelength_m / (4 * np.pi * 2 * 0.5)
+    assert e.amplitude[k] == pytest.approx(expected, rel=1e-4)  # measured: 1e-6 relative (complex)
+
+
+def test_tilted_plate_off_axis_direction_range_and_array_phase(cfg, traced_metal_table) -> None:
+    radar = np.array([0.0, 0.0, 0.5])
+    centre = np.array([0.12, 0.03, 0.2])
+    n = (radar - centre) / np.linalg.norm(radar - centre)  # the plate faces the radar
+    half = np.array([0.06, 0.06, 0.005])
+    plate = Box("plate", Pose(centre, basis_with_z(n)), half, "aluminium")
+    e = traced_metal_table.traced_echoes(make_state(boxes=(plate,)))
+    k = shortest(e, "gripper")
+    expected_range_m = np.linalg.norm(radar - centre) - half[2]
+    assert e.delay_s[k] * C_M_PER_S / 2 == pytest.approx(expected_range_m, abs=1e-6)
+    amp = image_method_amplitude(cfg, "aluminium", expected_range_m)
+    assert abs(e.amplitude[k]) == pytest.approx(abs(amp), rel=1e-3)
+    u_world = -n
+    np.testing.assert_allclose(e.direction[k], u_world @ R_DOWN, atol=1e-5)  # into the radar frame
+    # Sionna's synthetic array: a_m / a_0 = exp(+j 2 pi m d u_x / lambda) with d = lambda / 2
+    a = traced_metal_table.last_paths.a
+    a = (np.asarray(a[0].numpy()) + 1j * np.asarray(a[1].numpy()))[0, :, 0, 0, :]
+    col = int(np.argmin(np.abs(traced_metal_table.last_paths.tau.numpy().reshape(-1) - e.delay_s[k])))
+    ratio = a[:, col] / a[0, col]
+    ux = e.direction[k, 0]
+    assert abs(ux) > 0.3
+    np.testing.assert_allclose(ratio, np.exp(1j * np.pi * np.arange(4) * ux), atol=1e-4)
+
+
+def test_moving_plate_gives_the_path_length_rate(cfg, traced_metal_table) -> None:
+    """Table lowered 1 mm per 20 ms frame: the path lengthens at +0.05 m/s (one way)."""
+    traced_metal_table.traced_echoes(make_state(frame=10, table_z_m=0.0))
+    e = traced_metal_table.traced_echoes(make_state(frame=11, table_z_m=-0.001))
+    k = shortest(e, "table")
+    assert e.delay_s[k] * C_M_PER_S / 2 == pytest.approx(0.501, abs=1e-6)
+    assert e.velocity_m_per_s[k] == pytest.approx(0.05, rel=1e-3)
+    # a jump in frame index is not motion
+    e = traced_metal_table.traced_echoes(make_state(frame=20, table_z_m=0.0))
+    assert e.velocity_m_per_s[shortest(e, "table")] == 0.0
+
+
+def test_parked_parts_give_no_paths_and_the_scene_is_not_rebuilt(cfg, traced_metal_table) -> None:
+    synth = traced_metal_table
+    scene = synth._scene
+    n_objects = len(scene.objects)
+    radar = np.array([0.0, 0.0, 0.5])
+    centre = np.array([-0.1, 0.0, 0.25])
+    plate = Box("plate", Pose(centre, basis_with_z(radar - centre)), np.array([0.05, 0.05, 0.005]), "aluminium")
+    with_box = synth.traced_echoes(make_state(frame=30, boxes=(plate,)))
+    without = synth.traced_echoes(make_state(frame=31))
+    assert "gripper" in set(with_box.label)
+    assert not any("gripper" in str(lbl) or "source" in str(lbl) for lbl in without.label)
+    assert synth._scene is scene and len(scene.objects) == n_objects
+
+
+def test_container_paths_are_left_to_the_analytic_model(cfg, traced_metal_table) -> None:
+    """Radar over the target: the GO surface echo exists (include_container) but is dropped by default; its
+    range is the radar-to-surface distance and its amplitude the image method of water."""
+    state = make_state(target_x_m=0.0, radar_z_m=0.35, level_m=0.05)
+    surface_range_m = 0.35 - (0.002 + 0.05)
+    full = traced_metal_table.traced_echoes(state, include_container=True)
+    k = shortest(full, "liquid")
+    assert full.delay_s[k] * C_M_PER_S / 2 == pytest.approx(surface_range_m, abs=1e-6)
+    assert abs(full.amplitude[k]) == pytest.approx(abs(image_method_amplitude(cfg, "water", surface_range_m)), rel=0.01)
+    kept = traced_metal_table.traced_echoes(state)
+    roles = {r for lbl in kept.label for r in str(lbl).split("+")}
+    assert not any(set(str(lbl).split("+")) <= {"target", "liquid"} for lbl in kept.label), roles
