@@ -93,13 +93,15 @@ def make_grid(
     n_range: int,
 ) -> AoaTofGrid:
     """A uniform grid: ``n_angle`` angles spanning ``angle_window_rad`` and ``n_range`` ranges spanning
-    ``range_window_m`` (both ends included; one point sits at the window's centre)."""
+    ``range_window_m`` (both ends included; a single point sits at the window's centre)."""
     if n_angle < 1 or n_range < 1:
         raise RadarEyeError(f"grid needs n_angle >= 1 and n_range >= 1, got {n_angle} x {n_range}")
     a0, a1 = angle_window_rad
     r0, r1 = range_window_m
-    if not r1 > r0 >= 0:
+    if r0 < 0 or not (r1 > r0 or (n_range == 1 and r1 == r0)):
         raise RadarEyeError(f"range window must satisfy 0 <= start < stop, got {range_window_m}")
+    if a1 < a0:
+        raise RadarEyeError(f"angle window must satisfy start <= stop, got {angle_window_rad}")
     angles = np.linspace(a0, a1, n_angle) if n_angle > 1 else np.array([(a0 + a1) / 2.0])
     ranges = np.linspace(r0, r1, n_range) if n_range > 1 else np.array([(r0 + r1) / 2.0])
     return AoaTofGrid(angles_rad=angles.astype(np.float64), ranges_m=ranges.astype(np.float64))

@@ -8,9 +8,8 @@ keeps the liquid surface out of its background:
 - ``"none"`` (:class:`NoClutter`): r unchanged.
 - ``"background"`` (:class:`BackgroundSubtraction`): r - r_bg with r_bg captured in the *empty* scene
   (empty target container, no source container, no liquid): it holds no surface, hence no pre-pour ghost.
-  Known limit: the empty container's bottom echo is in r_bg; once liquid covers the bottom (water is
-  opaque) r - r_bg carries the negated bottom echo at level 0. Seed :class:`SurfaceExcludingBackground`
-  with r_bg to have that re-learned away.
+  The empty container's bottom echo is fitted and removed from r_bg (given the geometry), otherwise it
+  would turn into a negated bottom echo at level 0 once liquid covers the opaque bottom.
 - ``"adaptive"`` (:class:`SurfaceExcludingBackground`): needs no background. A slow exponential average
   of r *minus the current surface echo*: each frame the strongest echo inside the container's range window
   (gated around the previous one) is fitted as a point reflector (per-antenna range and complex amplitude,
@@ -64,6 +63,39 @@ def _check_r(r: np.ndarray, shape: tuple[int, ...] | None, who: str) -> np.ndarr
     return r.astype(np.complex64, copy=False)
 
 
+def hann_weights(n: int) -> np.ndarray:
+    """Hann weights over n samples (no zero end points), float64 [n]."""
+    return 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(n) + 0.5) / n)
+
+
+def fit_point_echo(
+    x: np.ndarray, freqs_hz: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None = None
+) -> tuple[float, np.ndarray]:
+    """Fit one point reflector near ``range0_m`` to x [rx, samples] (Hann-weighted, so that the sidelobes
+    of strong echoes elsewhere, e.g. the TX->RX leakage, barely bias it).
+
+    The common range is the maximum of the weighted matched filter sum_m |X_m(R)|^2 (Newton from
+    ``range0_m``, kept within ``bounds_m``); each antenna then gets its own range (the array term of an
+    off-axis echo shifts it by up to 3 d sin(angle) / 2, a few mm) and a weighted least-squares complex
+    amplitude. Returns (common range [m], model complex128 [rx, samples] = A_m exp(j 2 pi f_k 2 R_m / c)).
+    """
+    x = np.asarray(x, dtype=np.complex128)
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    w = hann_weights(f.shape[0])
+    xw = x * w[None, :]
+    r_common = refine_range_ml(xw, f, range0_m)
+    if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
+        r_common = float(range0_m)
+    model = np.empty_like(x)
+    for m in range(x.shape[0]):
+        r_m = refine_range_ml(xw[m], f, r_common, n_iter=3)
+        if abs(r_m - r_common) > 0.01:  # the per-antenna refinement only corrects the array term (mm)
+            r_m = r_common
+        steer = np.exp(4j * np.pi * f * r_m / C_M_PER_S)
+        model[m] = (np.vdot(steer, xw[m]) / w.sum()) * steer
+    return r_common, model
+
+
 class NoClutter(ClutterFilter):
     """No suppression: r passes unchanged."""
 
@@ -76,26 +108,58 @@ class NoClutter(ClutterFilter):
 class BackgroundSubtraction(ClutterFilter):
     """r - r_bg with an empty-scene background (empty target container, no source, no liquid).
 
+    The empty container's bottom echo must not stay in r_bg: once liquid covers the (opaque) bottom it
+    would leave its negated echo at level 0, right beside the lowest levels, and an empty container would
+    look like no echo at all. Given ``freqs_hz`` and ``bottom_range_m`` (the radar's height above the
+    inner bottom: the bottom's specular range), the strongest echo within ``bottom_gate_m`` of it is fitted
+    as a point reflector (:func:`fit_point_echo`) and removed from r_bg first.
+
     Args:
         background: complex [rx, samples], the combined received vector of the empty scene (e.g. the mean
             of a few frames: :meth:`from_frames`).
+        freqs_hz: float [samples], the sampled RF frequencies (needed with ``bottom_range_m``).
+        bottom_range_m: one-way range of the container's bottom [m]; None keeps r_bg as captured.
+        bottom_gate_m: search half-width around ``bottom_range_m`` [m].
     """
 
     name = "background"
 
-    def __init__(self, background: np.ndarray) -> None:
+    def __init__(
+        self,
+        background: np.ndarray,
+        freqs_hz: np.ndarray | None = None,
+        bottom_range_m: float | None = None,
+        bottom_gate_m: float = 0.02,
+    ) -> None:
         bg = np.asarray(background)
         if bg.ndim != 2:
             raise RadarEyeError(f"BackgroundSubtraction: background must be [rx, samples], got shape {bg.shape}")
-        self.background = bg.astype(np.complex64)
+        #: the empty-scene r as captured, complex64 [rx, samples].
+        self.captured = bg.astype(np.complex64)
+        #: the bottom echo removed from it (zeros when none), complex64 [rx, samples].
+        self.bottom_model = np.zeros_like(self.captured)
+        if bottom_range_m is not None:
+            if freqs_hz is None or np.asarray(freqs_hz).shape[0] != bg.shape[1]:
+                raise RadarEyeError("BackgroundSubtraction: bottom_range_m needs freqs_hz [samples] of the background")
+            f = np.asarray(freqs_hz, dtype=np.float64)
+            grid = np.linspace(bottom_range_m - bottom_gate_m, bottom_range_m + bottom_gate_m, 33)
+            w = hann_weights(f.shape[0])
+            e = np.exp(-4j * np.pi * f[:, None] * grid[None, :] / C_M_PER_S)
+            prof = (np.abs((bg * w[None, :]) @ e) ** 2).sum(axis=0)
+            r0 = float(grid[int(np.argmax(prof))])
+            _, model = fit_point_echo(bg, f, r0, (grid[0], grid[-1]))
+            self.bottom_model = model.astype(np.complex64)
+        #: what is subtracted, complex64 [rx, samples].
+        self.background = (self.captured - self.bottom_model).astype(np.complex64)
 
     @classmethod
-    def from_frames(cls, rs: np.ndarray | list[np.ndarray]) -> BackgroundSubtraction:
-        """Background = mean of empty-scene received vectors ``rs`` [n, rx, samples]."""
+    def from_frames(cls, rs: np.ndarray | list[np.ndarray], **kwargs: object) -> BackgroundSubtraction:
+        """Background = mean of empty-scene received vectors ``rs`` [n, rx, samples]; ``kwargs`` as for
+        the constructor."""
         arr = np.asarray(rs)
         if arr.ndim != 3 or arr.shape[0] == 0:
             raise RadarEyeError(f"BackgroundSubtraction.from_frames: need [n >= 1, rx, samples], got {arr.shape}")
-        return cls(arr.mean(axis=0))
+        return cls(arr.mean(axis=0), **kwargs)  # type: ignore[arg-type]
 
     def update(self, r: np.ndarray) -> np.ndarray:
         return _check_r(r, self.background.shape, "BackgroundSubtraction") - self.background
@@ -167,7 +231,7 @@ class SurfaceExcludingBackground(ClutterFilter):
         self.initial = None if initial is None else np.asarray(initial, dtype=np.complex128)
         k = self.freqs_hz.shape[0]
         self._ranges = np.linspace(r0, r1, int(n_search))
-        hann = 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(k) + 0.5) / k)
+        hann = hann_weights(k)
         self._e = (
             hann[:, None] * np.exp(-4j * np.pi * self.freqs_hz[:, None] * self._ranges[None, :] / C_M_PER_S)
         ).astype(np.complex64)
@@ -185,20 +249,9 @@ class SurfaceExcludingBackground(ClutterFilter):
         if math.isfinite(self.surface_range_m):
             prof = np.where(np.abs(self._ranges - self.surface_range_m) <= self.gate_m, prof, -1.0)
         i = int(np.argmax(prof))
-        r_common = refine_range_ml(e, self.freqs_hz, float(self._ranges[i]))
         lo, hi = self.search_window_m
-        if not lo - self.gate_m <= r_common <= hi + self.gate_m:
-            r_common = float(self._ranges[i])
-        f = self.freqs_hz
-        model = np.empty_like(e)
-        for m in range(e.shape[0]):
-            r_m = refine_range_ml(e[m], f, r_common, n_iter=3)
-            if abs(r_m - r_common) > 0.01:  # the per-antenna refinement only corrects the array term (mm)
-                r_m = r_common
-            steer = np.exp(4j * np.pi * f * r_m / C_M_PER_S)
-            amp = np.vdot(steer, e[m]) / f.shape[0]
-            model[m] = amp * steer
-        self.surface_range_m = r_common
+        r_fit, model = fit_point_echo(e, self.freqs_hz, float(self._ranges[i]), (lo - self.gate_m, hi + self.gate_m))
+        self.surface_range_m = r_fit
         return model
 
     def update(self, r: np.ndarray) -> np.ndarray:
@@ -228,7 +281,10 @@ def _make_background(cfg: RadarConfig | None, geometry: MountGeometry | None, **
     bg = kw.get("background")
     if bg is None:
         raise RadarEyeError("clutter 'background' needs an empty-scene background (background=[rx, samples])")
-    return BackgroundSubtraction(np.asarray(bg))
+    if cfg is None or geometry is None:
+        return BackgroundSubtraction(np.asarray(bg))
+    gate = float(kw.get("bottom_gate_m", 0.02))  # type: ignore[arg-type]
+    return BackgroundSubtraction(np.asarray(bg), cfg.freqs_hz, float(geometry.radar_height_m), gate)
 
 
 def _make_adaptive(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw: object) -> ClutterFilter:
@@ -238,6 +294,9 @@ def _make_adaptive(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw
     leak = float(kw.pop("leakage_range_m", LEAKAGE_RANGE_M))  # type: ignore[arg-type]
     window = container_range_window_m(geometry, margin, leak)
     bg = kw.pop("background", None)
+    if bg is not None:  # an empty-scene seed, its bottom echo removed as for "background"
+        gate = float(kw.pop("bottom_gate_m", 0.02))  # type: ignore[arg-type]
+        bg = BackgroundSubtraction(np.asarray(bg), cfg.freqs_hz, float(geometry.radar_height_m), gate).background
     return SurfaceExcludingBackground(cfg.freqs_hz, window, initial=bg, **kw)  # type: ignore[arg-type]
 
 
@@ -259,9 +318,11 @@ def make_clutter(
 ) -> ClutterFilter:
     """Build the clutter filter registered as ``name``.
 
-    ``"none"``: no arguments. ``"background"``: ``background=`` [rx, samples] empty-scene r. ``"adaptive"``:
+    ``"none"``: no arguments. ``"background"``: ``background=`` [rx, samples] empty-scene r (with ``cfg`` and
+    ``geometry`` the bottom echo is removed from it, option ``bottom_gate_m``). ``"adaptive"``:
     ``cfg`` and ``geometry`` (search window = the container's range window), options ``alpha``, ``gate_m``,
-    ``range_margin_m``, ``leakage_range_m``, ``background`` (seed). ``"first-frames"``: ``n_frames``.
+    ``range_margin_m``, ``leakage_range_m``, ``background`` (an empty-scene seed: its bottom echo is removed
+    as for ``"background"``, then the filter starts converged instead of from zeros). ``"first-frames"``: ``n_frames``.
     """
     try:
         factory = CLUTTER_FILTERS[name]

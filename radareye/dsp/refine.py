@@ -219,22 +219,38 @@ class PhaseRangeTracker:
 
     Each :meth:`update` measures the frame-to-frame change by phase (:func:`phase_range_delta_m`, at the
     bound lambda/(4 pi)/sqrt(rho) for the difference of two frames) and pulls the accumulated range towards
-    the frame's own ML range with gain ``anchor_gain`` (a complementary filter: phase for the fine motion,
-    frequency to bound the drift). When the two disagree by more than ``reset_m`` (a phase slip: the
-    surface moved more than lambda/4 in one frame) the tracker restarts from the ML range.
+    the frame's own ML range with gain max(1/n, ``anchor_gain``) at the n-th frame since the start (a
+    complementary filter: phase for the fine motion, frequency to bound the drift; the 1/n start averages
+    the ML estimates of the first frames, the floor lets it forget). The floor that balances phase drift
+    against ML noise is about std(phase step) / std(ML), ~0.02 at 30 dB.
+
+    A phase slip (the surface moved more than lambda/4 in one frame) shows as a persistent offset of the ML
+    ranges from the prediction: when an average of the innovations (gain ``slip_gain``) exceeds ``reset_m``
+    (default lambda/4) the tracker jumps by that average and restarts its 1/n averaging.
     """
 
-    def __init__(self, freqs_hz: np.ndarray, anchor_gain: float = 0.02, reset_m: float | None = None) -> None:
+    def __init__(
+        self,
+        freqs_hz: np.ndarray,
+        anchor_gain: float = 0.02,
+        reset_m: float | None = None,
+        slip_gain: float = 0.1,
+    ) -> None:
         self.freqs_hz = np.asarray(freqs_hz, dtype=np.float64)
         self.anchor_gain = float(anchor_gain)
+        self.slip_gain = float(slip_gain)
         lam = C_M_PER_S / float(self.freqs_hz.mean())
         self.reset_m = lam / 4.0 if reset_m is None else float(reset_m)
-        self.range_m = math.nan
-        self._prev: np.ndarray | None = None
+        self.reset()
 
     def reset(self) -> None:
+        #: tracked range [m] (NaN before the first frame).
         self.range_m = math.nan
-        self._prev = None
+        #: number of phase slips detected since the start.
+        self.n_slips = 0
+        self._prev: np.ndarray | None = None
+        self._n = 0
+        self._innov = 0.0
 
     def update(self, x: np.ndarray, coarse_range_m: float) -> float:
         """One frame's received vector x [rx, samples] and a coarse range [m] -> tracked range [m]."""
@@ -242,12 +258,20 @@ class PhaseRangeTracker:
         r_ml = refine_range(x, self.freqs_hz, coarse_range_m if math.isnan(self.range_m) else self.range_m)
         if self._prev is None or math.isnan(self.range_m):
             self.range_m = r_ml
+            self._n = 1
+            self._innov = 0.0
         else:
             pred = self.range_m + phase_range_delta_m(self._prev, x, self.freqs_hz, self.range_m)
-            if abs(r_ml - pred) > self.reset_m:
-                self.range_m = r_ml
+            innov = r_ml - pred
+            self._innov += self.slip_gain * (innov - self._innov)
+            if abs(self._innov) > self.reset_m:
+                self.range_m = pred + self._innov
+                self._n = 1
+                self._innov = 0.0
+                self.n_slips += 1
             else:
-                self.range_m = pred + self.anchor_gain * (r_ml - pred)
+                self._n += 1
+                self.range_m = pred + max(1.0 / self._n, self.anchor_gain) * innov
         self._prev = x.copy()
         return self.range_m
 

@@ -1,0 +1,107 @@
+"""Clutter suppression on a closed-form scene: static clutter + a surface that moves after the background
+was taken. Neither the empty-scene background nor the adaptive filter may leave a ghost at the pre-pour
+level; the naive first-frames mean does (which shows that the ghost metric can fail)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from radareye.config import default_config
+from radareye.dsp.beamform import Beamformer, default_grid
+from radareye.dsp.clutter import CLUTTER_FILTERS, make_clutter
+from radareye.dsp.types import MountGeometry
+from radareye.errors import RadarEyeError
+
+C = 299_792_458.0
+GEO = MountGeometry(radar_height_m=0.30, container_radius_m=0.04, container_height_m=0.10)
+R_OLD, R_NEW = 0.29, 0.22  # surface range before the pour (1 cm fill) and after (8 cm fill)
+T_POUR, N_FRAMES = 100, 300
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return default_config()
+
+
+def echo(cfg, range_m, angle_rad=0.0, amp=1.0):
+    d = cfg.wavelength_m / 2
+    m = np.arange(cfg.num_rx)[:, None]
+    f = cfg.freqs_hz[None, :]
+    return amp * np.exp(2j * np.pi * f * (2 * range_m / C - m * d * math.sin(angle_rad) / C))
+
+
+def scene(cfg):
+    """Frames of r [rx, samples]: (r, surface echo alone, empty-scene background)."""
+    static = echo(cfg, 0.04, 0.0, 5.0) + echo(cfg, 0.20, 0.15, 0.3 * 1j) + echo(cfg, 0.45, 0.3, 1.0)
+    bottom = echo(cfg, 0.30, 0.0, 0.8)  # the empty container's bottom, hidden once liquid covers it
+    rng = np.random.default_rng(11)
+    frames = []
+    for t in range(N_FRAMES):
+        r_s = R_OLD if t < T_POUR else max(R_OLD - 0.001 * (t - T_POUR), R_NEW)  # 1 mm/frame = 50 mm/s
+        s = echo(cfg, r_s, 0.0, 1.0 * np.exp(0.4j))
+        noise = 0.05 * (rng.standard_normal(s.shape) + 1j * rng.standard_normal(s.shape))
+        frames.append((static + s + noise, s))
+    return frames, static + bottom
+
+
+def ghost_at_old_level(cfg, r_clean, s_true):
+    """|a(R_old)^H (r_clean - s_true)| relative to the surface's own peak |a(R_old)^H s_old|."""
+    a = echo(cfg, R_OLD)
+    return abs(np.vdot(a, r_clean - s_true)) / abs(np.vdot(a, echo(cfg, R_OLD)))
+
+
+@pytest.mark.parametrize("name", ["background", "adaptive", "first-frames"])
+def test_no_ghost_at_pre_pour_level(cfg, name):
+    frames, empty_bg = scene(cfg)
+    if name == "background":
+        flt = make_clutter(name, cfg, GEO, background=empty_bg)
+    else:
+        flt = make_clutter(name, cfg, GEO)
+    outs = [flt.update(r) for r, _ in frames]
+    assert outs[-1].dtype == np.complex64 and outs[-1].shape == (4, 256)
+    s_end = frames[-1][1]
+    ghost = ghost_at_old_level(cfg, outs[-1], s_end)
+    if name == "first-frames":
+        assert ghost > 0.9  # the pre-pour surface sits in its background: a full-strength ghost
+        return
+    assert ghost < 0.05
+    # The surface itself is kept (static before the pour and moving during it) and the clutter is gone.
+    bf = Beamformer(cfg, default_grid(cfg, GEO))
+    for t in (T_POUR - 1, T_POUR + 30, N_FRAMES - 1):
+        s = frames[t][1]
+        p_clean, p_true = bf.power(outs[t]), bf.power(s.astype(np.complex64))
+        assert np.max(np.abs(p_clean - p_true)) < 0.1 * np.max(p_true), t
+
+
+def test_plain_empty_background_keeps_the_bottom_as_a_ghost(cfg):
+    # Without the geometry the empty container's bottom stays in r_bg: once liquid hides the bottom, its
+    # negated echo sits at level 0, 1 cm below the pre-pour level (which is why the bottom is removed).
+    frames, empty_bg = scene(cfg)
+    flt = make_clutter("background", background=empty_bg)
+    out = flt.update(frames[-1][0])
+    a_b = echo(cfg, 0.30)
+    assert abs(np.vdot(a_b, out - frames[-1][1])) / abs(np.vdot(a_b, a_b)) > 0.5
+    assert ghost_at_old_level(cfg, out, frames[-1][1]) > 0.5
+
+
+def test_adaptive_seeded_with_empty_scene_is_clean_from_the_first_frame(cfg):
+    frames, empty_bg = scene(cfg)
+    flt = make_clutter("adaptive", cfg, GEO, background=empty_bg)
+    outs = [flt.update(r) for r, _ in frames]
+    ghosts = [ghost_at_old_level(cfg, outs[t], frames[t][1]) for t in (0, T_POUR - 1, T_POUR + 30, N_FRAMES - 1)]
+    assert max(ghosts) < 0.05, ghosts
+
+
+def test_registry_and_errors(cfg):
+    assert {"none", "background", "adaptive"} <= set(CLUTTER_FILTERS)
+    r = np.ones((4, 256), np.complex64)
+    np.testing.assert_array_equal(make_clutter("none").update(r), r)
+    with pytest.raises(RadarEyeError, match="unknown clutter"):
+        make_clutter("bogus")
+    with pytest.raises(RadarEyeError, match="background"):
+        make_clutter("background")
+    with pytest.raises(RadarEyeError, match="shape"):
+        make_clutter("background", background=r).update(r[:3])
