@@ -416,10 +416,11 @@ class DaskExecutor(Executor):
         except OSError as exc:
             raise BenchError(f"cannot reach the Dask scheduler at {self.address}: {exc}") from None
         try:
-            futures = client.map(fn, list(items), pure=False)
-            spec_of = {f.key: it for f, it in zip(futures, items, strict=True)}
-            for fut in as_completed(futures):
-                yield _result_or_failure(fut, spec_of[fut.key])
+            with client.as_current():
+                futures = client.map(fn, list(items), pure=False)
+                spec_of = {f.key: it for f, it in zip(futures, items, strict=True)}
+                for fut in as_completed(futures):
+                    yield _result_or_failure(fut, spec_of[fut.key])
         finally:
             client.close()
 
