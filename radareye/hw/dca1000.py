@@ -257,6 +257,7 @@ class StreamAssembler:
         self.stats = StreamStats()
         self._next = 0  # next frame index to finish
         self._open: dict[int, tuple[bytearray, bytearray]] = {}  # index -> (data, received mask)
+        self._times: dict[int, float] = {}  # index -> host time of its latest byte
         self._high = self.start_byte  # highest stream byte seen (exclusive)
         self._payload_max = MAX_PAYLOAD_BYTES
 
@@ -313,6 +314,7 @@ class StreamAssembler:
             b = min(hi, (k + 1) * self.frame_bytes) - k * self.frame_bytes
             data[a:b] = payload[pos - lo : pos - lo + (b - a)]
             mask[a:b] = b"\x01" * (b - a)
+            self._times[k] = now
             pos = (k + 1) * self.frame_bytes
             k += 1
         self._high = max(self._high, self.start_byte + hi)
@@ -327,6 +329,7 @@ class StreamAssembler:
 
     def _finish(self, k: int, now: float) -> AssembledFrame:
         data, mask = self._open.pop(k, (bytearray(self.frame_bytes), bytearray(self.frame_bytes)))
+        now = self._times.pop(k, now)
         lost = self.frame_bytes - mask.count(1)
         st = self.stats
         st.frames += 1
