@@ -18,9 +18,11 @@ import math
 
 import numpy as np
 
+from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import Tracker, opening_mask, spectrum_usable
+from radareye.track.physics import penalty_weights
 from radareye.track.refine import RangeRefiner
 
 
@@ -120,9 +122,17 @@ class LiteralPhysicsTracker(Tracker):
         refine: str | None = "parabolic",
         history: int = 0,
         frame_period_s: float = 0.02,
+        penalty_unit: str = "resolution",
+        range_resolution_m: float = 0.0416,
+        angle_resolution_rad: float = 0.5,
     ) -> None:
         super().__init__(grid, geometry)
         self.q, self.w, self.w_theta, self.w_tau = q, w, w_theta, w_tau
+        self.penalty_unit = penalty_unit
+        self.range_resolution_m, self.angle_resolution_rad = range_resolution_m, angle_resolution_rad
+        self._a, self._b = penalty_weights(
+            grid, w, w_theta, w_tau, penalty_unit, range_resolution_m, angle_resolution_rad
+        )
         self.normalize = normalize
         self.init_frames = init_frames
         if max_flow_ml_per_s is None:
@@ -136,6 +146,22 @@ class LiteralPhysicsTracker(Tracker):
         self.refiner = RangeRefiner(refine, grid, geometry)
         self.frame_period_s = frame_period_s
         self.reset(None)
+
+    def set_waveform(self, freqs_hz: np.ndarray, spacing_m: float) -> None:
+        """As :meth:`radareye.track.physics.PhysicsTracker.set_waveform`."""
+        super().set_waveform(freqs_hz, spacing_m)
+        f = np.asarray(freqs_hz, dtype=np.float64)
+        if f.shape[0] > 1:
+            self.range_resolution_m = C_M_PER_S / (2.0 * abs(f[-1] - f[0]) * f.shape[0] / (f.shape[0] - 1))
+            self._a, self._b = penalty_weights(
+                self.grid,
+                self.w,
+                self.w_theta,
+                self.w_tau,
+                self.penalty_unit,
+                self.range_resolution_m,
+                self.angle_resolution_rad,
+            )
 
     def reset(self, initial: LevelEstimate | None = None) -> None:
         n_a, n_r = self.grid.shape
@@ -211,7 +237,7 @@ class LiteralPhysicsTracker(Tracker):
                         if not allowed(di, dj, self.q, max_cells, self.monotone, self.slosh_cells):
                             continue
                         c = self._e[i1][j1] + transition_cost(
-                            self._prev[i1][j1], p[i2][j2], di, dj, self.w, self.w_theta, self.w_tau
+                            self._prev[i1][j1], p[i2][j2], di, dj, 1.0, self._a, self._b
                         )
                         if c < e_new[i2][j2]:
                             e_new[i2][j2], bp[i2][j2] = c, (i1, j1)

@@ -7,10 +7,13 @@ A path visits one grid cell x_t = (i_t, j_t) (angle index, range index) per slot
 
     c = -P_t(i, j) - P_{t+1}(i', j') + w * (w_theta * |i - i'| + w_tau * |j - j'|),
 
-with w_theta = w_tau = 0.1 and w = 1 by default (so one cell of movement in either axis costs a tenth of a
-frame's peak), and is allowed only inside the Q x Q neighbourhood |i - i'|, |j - j'| <= (Q - 1) / 2
-(Q = 5). The path's cost is the sum over its transitions; the estimate at slot T is the end cell of the
-minimum-cost path over slots 0..T.
+with w_theta = w_tau = 0.1 and w = 1 by default, and is allowed only inside the Q x Q neighbourhood
+|i - i'|, |j - j'| <= (Q - 1) / 2 (Q = 5). The index distances are counted in resolution cells by default
+(``penalty_unit="resolution"``: |dj| scaled by range_step / (c / 2B), |di| by angle_step / (2 / n_rx)), so
+that moving by one range resolution cell costs a tenth of a frame's peak on any grid; ``penalty_unit="cell"``
+uses raw grid indices as the paper writes them (on the default grid, 18 cells per range bin, that makes the
+path lag a moving surface). The path's cost is the sum over its transitions; the estimate at slot T is the
+end cell of the minimum-cost path over slots 0..T.
 
 Normalization
 -------------
@@ -27,12 +30,12 @@ E_t(x) is the cost of the best path ending at x at slot t. With the previous nor
 
 The penalty is separable (L1), so the Q x Q minimum is computed exactly as a 1-D minimum over range offsets
 followed by a 1-D minimum over angle offsets: 2Q shifted candidates per cell instead of Q^2, vectorized in
-numpy on preallocated strided views. Each update is O(n_angle * n_range * Q), independent of T; a back-pointer
-(flat source cell) per cell and slot is kept in a ring of ``history`` slots and :meth:`PhysicsTracker.path`
-backtracks through it. When the ring is full its oldest quarter is committed from the then-best path (the
-standard truncated traceback; survivor paths merge within a few frames, far inside the default 4096 slots),
-so memory stays bounded on endless live streams. E is shifted by its minimum every update (argmins unchanged)
-so it never grows.
+numpy on preallocated strided views. Each update is O(n_angle * n_range * Q), independent of T; the arg-mins
+(two bytes per cell and slot, see :class:`_MinPlus`) are kept in a ring of ``history`` slots and
+:meth:`PhysicsTracker.path` backtracks through them. When the ring is full its oldest quarter is committed
+from the then-best path (the standard truncated traceback; survivor paths merge within a few frames, far
+inside the default 4096 slots), so memory stays bounded on endless live streams. E is shifted by its minimum
+every update (arg-mins unchanged) so it never grows.
 
 Start
 -----
@@ -70,6 +73,7 @@ import math
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import Tracker, opening_mask, spectrum_usable
@@ -77,6 +81,33 @@ from radareye.track.refine import RangeRefiner
 
 _INIT = -2  # marker: an update consumed by the static initialization
 _SKIP = -1  # marker: an update that gave no estimate (unusable spectrum)
+
+
+def penalty_weights(
+    grid: AoaTofGrid,
+    w: float,
+    w_theta: float,
+    w_tau: float,
+    unit: str,
+    range_resolution_m: float,
+    angle_resolution_rad: float,
+) -> tuple[float, float]:
+    """Cost per grid cell of angle and of range movement: (w * w_theta * sa, w * w_tau * sr).
+
+    ``unit="cell"``: sa = sr = 1, the paper's index distances on whatever grid is used. ``unit="resolution"``
+    (default): distances in resolution cells, sr = range_step / range_resolution_m (c / 2B) and
+    sa = angle_step / angle_resolution_rad (2 / n_rx rad at lambda/2 spacing), so the weights mean the same on
+    a finely oversampled grid (the default grid samples range every 1/18 bin) as on the paper's coarse one:
+    moving by one range resolution cell costs w * w_tau whatever the grid.
+    """
+    if unit == "cell":
+        return w * w_theta, w * w_tau
+    if unit != "resolution":
+        raise ValueError(f"penalty_unit must be 'cell' or 'resolution', got {unit!r}")
+    n_a, n_r = grid.shape
+    sr = abs(grid.range_step_m) / range_resolution_m if n_r > 1 else 1.0
+    sa = abs(float(grid.angles_rad[1] - grid.angles_rad[0])) / angle_resolution_rad if n_a > 1 else 1.0
+    return w * w_theta * sa, w * w_tau * sr
 
 
 def neighbourhood(
@@ -104,52 +135,80 @@ def neighbourhood(
 
 
 class _MinPlus:
-    """min over the allowed window of A(x) + penalty(x -> x'), with the arg-min source, on fixed buffers.
+    """min over the allowed window of A(x) + penalty(x -> x'), with the arg-min encoded, on fixed buffers.
 
-    ``step(A, lo, hi, ha)`` returns (M [n_a, n_r] float64, src [n_a, n_r] int64 flat source index) with
-    M(i', j') = min_{di in [-ha, ha], dj in [lo, hi]} A(i' - di, j' - dj) + a |di| + b |dj| (out-of-grid
-    sources excluded). Exact: the L1 penalty separates into a range pass and an angle pass.
+    ``step(A, lo, hi, ha)`` returns ``(M, code1, code2)``: M [n_a, n_r] float64 with
+    M(i', j') = min_{|di| <= ha, lo <= dj <= hi} A(i' - di, j' - dj) + a |di| + b |dj| (out-of-grid sources
+    excluded), exact because the L1 penalty separates into a range pass (M1, over dj) and an angle pass (over
+    di). The arg-mins are kept as bit masks (uint8 [n_a, n_r]) of the window positions that reach the minimum:
+    bit k of ``code1[i, j']`` is set when dj = hi - k attains M1(i, j'), bit k of ``code2[i', j']`` when
+    di = ha - k attains M(i', j'); :func:`_source` decodes them (lowest set bit: the first minimum, as
+    ``argmin``). Computing the masks costs three vectorized calls where ``argmin`` over the short window axis
+    would cost several times more.
     """
 
     def __init__(self, n_a: int, n_r: int, a: float, b: float) -> None:
         self.n_a, self.n_r, self.a, self.b = n_a, n_r, float(a), float(b)
         self._views: dict[tuple[int, int, int], tuple] = {}
-        self._ii = np.arange(n_a, dtype=np.int64)[:, None]
-        self._jj = np.arange(n_r, dtype=np.int64)[None, :]
 
     def _buffers(self, lo: int, hi: int, ha: int) -> tuple:
         key = (lo, hi, ha)
         if key not in self._views:
             n_a, n_r = self.n_a, self.n_r
-            width = hi - lo + 1
-            p1 = np.full((n_a, n_r + width - 1), np.inf)
-            v1 = as_strided(p1, shape=(n_a, n_r, width), strides=(p1.strides[0], p1.strides[1], p1.strides[1]))
-            pen1 = self.b * np.abs(hi - np.arange(width, dtype=np.float64))  # k <-> dj = hi - k
-            c1 = np.empty((n_a, n_r, width))
+            w1, w2 = hi - lo + 1, 2 * ha + 1
+            if max(w1, w2) > 8:
+                raise ValueError(f"neighbourhood wider than 8 cells ({w1} x {w2}): use q <= 7")
+            p1 = np.full((n_a, n_r + w1 - 1), np.inf)
+            s0, s1 = p1.strides
+            v1 = as_strided(p1, shape=(w1, n_a, n_r), strides=(s1, s0, s1))  # v1[k, i, j'] = p1[i, j' + k]
+            pen1 = (self.b * np.abs(hi - np.arange(w1, dtype=np.float64)))[:, None, None]  # k <-> dj = hi - k
             p2 = np.full((n_a + 2 * ha, n_r), np.inf)
-            v2 = as_strided(p2, shape=(n_a, n_r, 2 * ha + 1), strides=(p2.strides[0], p2.strides[1], p2.strides[0]))
-            pen2 = self.a * np.abs(ha - np.arange(2 * ha + 1, dtype=np.float64))  # k <-> di = ha - k
-            c2 = np.empty((n_a, n_r, 2 * ha + 1))
-            self._views[key] = (p1, v1, pen1, c1, p2, v2, pen2, c2)
+            t0, t1 = p2.strides
+            v2 = as_strided(p2, shape=(w2, n_a, n_r), strides=(t0, t0, t1))  # v2[k, i', j'] = p2[i' + k, j']
+            pen2 = (self.a * np.abs(ha - np.arange(w2, dtype=np.float64)))[:, None, None]  # k <-> di = ha - k
+            bufs = (
+                p1,
+                v1,
+                pen1,
+                np.empty((w1, n_a, n_r)),
+                np.empty((w1, n_a, n_r), dtype=bool),
+                (1 << np.arange(w1)).astype(np.uint8),
+                p2,
+                v2,
+                pen2,
+                np.empty((w2, n_a, n_r)),
+                np.empty((w2, n_a, n_r), dtype=bool),
+                (1 << np.arange(w2)).astype(np.uint8),
+            )
+            self._views[key] = bufs
         return self._views[key]
 
-    def step(self, a_cost: np.ndarray, lo: int, hi: int, ha: int) -> tuple[np.ndarray, np.ndarray]:
-        p1, v1, pen1, c1, p2, v2, pen2, c2 = self._buffers(lo, hi, ha)
+    def step(self, a_cost: np.ndarray, lo: int, hi: int, ha: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p1, v1, pen1, c1, q1, bit1, p2, v2, pen2, c2, q2, bit2 = self._buffers(lo, hi, ha)
         n_a, n_r = self.n_a, self.n_r
         p1[:, hi : hi + n_r] = a_cost  # padded index of source j = j' - dj is j' + (hi - dj)
         np.add(v1, pen1, out=c1)
-        k1 = c1.argmin(axis=2)
-        m1 = c1.min(axis=2)
+        m1 = np.minimum.reduce(c1, axis=0)
+        np.equal(c1, m1, out=q1)
+        code1 = bit1 @ q1.view(np.uint8).reshape(bit1.shape[0], -1)
         p2[ha : ha + n_a] = m1  # padded index of source i = i' - di is i' + (ha - di)
         np.add(v2, pen2, out=c2)
-        k2 = c2.argmin(axis=2)
-        m2 = c2.min(axis=2)
-        src_i = self._ii + (k2 - ha)
-        np.clip(src_i, 0, n_a - 1, out=src_i)
-        dj = hi - k1[src_i, self._jj]
-        src_j = self._jj - dj
-        np.clip(src_j, 0, n_r - 1, out=src_j)
-        return m2, src_i * n_r + src_j
+        m2 = np.minimum.reduce(c2, axis=0)
+        np.equal(c2, m2, out=q2)
+        code2 = bit2 @ q2.view(np.uint8).reshape(bit2.shape[0], -1)
+        return m2, code1.reshape(n_a, n_r), code2.reshape(n_a, n_r)
+
+
+def _lowest_bit(code: int) -> int:
+    return (code & -code).bit_length() - 1 if code else 0
+
+
+def _source(i2: int, j2: int, code1: np.ndarray, code2: np.ndarray, lo: int, hi: int, ha: int) -> tuple[int, int]:
+    """Source cell of the best transition into (i2, j2) from the encoded arg-mins of :class:`_MinPlus`."""
+    n_a, n_r = code1.shape
+    i = min(max(i2 - (ha - _lowest_bit(int(code2[i2, j2]))), 0), n_a - 1)
+    j = min(max(j2 - (hi - _lowest_bit(int(code1[i, j2]))), 0), n_r - 1)
+    return i, j
 
 
 def candidates_to_power(
@@ -198,6 +257,8 @@ class PhysicsTracker(Tracker):
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
         history: back-pointer slots kept for :meth:`path` (ring buffer).
         frame_period_s: time between updates used for the rate bound when spectra carry no usable time.
+        penalty_unit, range_resolution_m, angle_resolution_rad: what one unit of |di|, |dj| is
+            (:func:`penalty_weights`); :meth:`set_waveform` replaces the range resolution by the waveform's.
     """
 
     def __init__(
@@ -218,6 +279,9 @@ class PhysicsTracker(Tracker):
         refine: str | None = "parabolic",
         history: int = 4096,
         frame_period_s: float = 0.02,
+        penalty_unit: str = "resolution",
+        range_resolution_m: float = 0.0416,
+        angle_resolution_rad: float = 0.5,
     ) -> None:
         super().__init__(grid, geometry)
         if q < 1 or q % 2 == 0:
@@ -248,13 +312,38 @@ class PhysicsTracker(Tracker):
             self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
         self._mask_cost = np.where(self.mask, 0.0, np.inf)
-        self._minplus = _MinPlus(n_a, n_r, self.w * self.w_theta, self.w * self.w_tau)
-        self._bp_dtype = np.int16 if n_a * n_r < 2**15 else np.int32
+        self.penalty_unit = penalty_unit
+        self.range_resolution_m = float(range_resolution_m)
+        self.angle_resolution_rad = float(angle_resolution_rad)
+        self._set_weights()
         self.reset(None)
+
+    def _set_weights(self) -> None:
+        self.cell_weights = penalty_weights(
+            self.grid,
+            self.w,
+            self.w_theta,
+            self.w_tau,
+            self.penalty_unit,
+            self.range_resolution_m,
+            self.angle_resolution_rad,
+        )
+        self._minplus = _MinPlus(self._n_a, self._n_r, *self.cell_weights)
+
+    def set_waveform(self, freqs_hz: np.ndarray, spacing_m: float) -> None:
+        """Also takes the range resolution c / 2B of the waveform for ``penalty_unit="resolution"``."""
+        super().set_waveform(freqs_hz, spacing_m)
+        f = np.asarray(freqs_hz, dtype=np.float64)
+        if f.shape[0] > 1:
+            bw = abs(f[-1] - f[0]) * f.shape[0] / (f.shape[0] - 1)
+            self.range_resolution_m = C_M_PER_S / (2.0 * bw)
+            self._set_weights()
 
     # ---- state ----------------------------------------------------------------------------------------
     def reset(self, initial: LevelEstimate | None = None) -> None:
-        self._bp = np.zeros((self.history, self._n_a, self._n_r), dtype=self._bp_dtype)
+        self._code1 = np.zeros((self.history, self._n_a, self._n_r), dtype=np.uint8)
+        self._code2 = np.zeros((self.history, self._n_a, self._n_r), dtype=np.uint8)
+        self._win = np.zeros((self.history, 3), dtype=np.int64)  # (lo, hi, ha) of each stored slot
         self._updates: list[int] = []  # per update: DP slot, _INIT or _SKIP
         self._committed: list[int] = []  # flat cells of slots 0.._base-1
         self._base = 0  # first slot not committed
@@ -357,7 +446,7 @@ class PhysicsTracker(Tracker):
         if not (math.isfinite(dt) and dt > 0):
             dt = self.frame_period_s
         lo, hi, ha = neighbourhood(self.q, self._step_m, dt, self.max_rate_m_per_s, self.monotone, self.slosh_cells)
-        m, src = self._minplus.step(self._e - self._prev, lo, hi, ha)
+        m, code1, code2 = self._minplus.step(self._e - self._prev, lo, hi, ha)
         e = m - p
         e += self._mask_cost
         best = int(np.argmin(e))
@@ -369,7 +458,10 @@ class PhysicsTracker(Tracker):
             self._commit(self.history // 4)
         self._slot += 1
         slot = self._slot
-        self._bp[slot % self.history] = src
+        k = slot % self.history
+        self._code1[k] = code1
+        self._code2[k] = code2
+        self._win[k] = (lo, hi, ha)
         self._e, self._prev = e, p
         self._last_t = float(time_s)
         self._updates.append(slot)
@@ -380,11 +472,13 @@ class PhysicsTracker(Tracker):
         """Flat cells of slots _base.._slot of the current best path."""
         if self._slot < self._base:
             return []
-        cell = int(np.argmin(self._e))
-        out = [cell]
+        i, j = divmod(int(np.argmin(self._e)), self._n_r)
+        out = [i * self._n_r + j]
         for s in range(self._slot, self._base, -1):
-            cell = int(self._bp[s % self.history].flat[cell])
-            out.append(cell)
+            k = s % self.history
+            lo, hi, ha = (int(v) for v in self._win[k])
+            i, j = _source(i, j, self._code1[k], self._code2[k], lo, hi, ha)
+            out.append(i * self._n_r + j)
         out.reverse()
         return out
 

@@ -1,0 +1,106 @@
+"""Raw ADC frame -> liquid level: beamforming, clutter suppression and a tracker, in one object.
+
+Used by ``radareye track``, the benchmarks and the live view, so that recorded, simulated and live data go
+through exactly the same code::
+
+    pipe = Pipeline(cfg, geometry, tracker="physics")
+    for frame in source:
+        est = pipe.process(frame)        # LevelEstimate; est.level_cm is NaN when there is none
+
+Frames with lost bytes (``RadarFrame.lost_bytes > 0``: zero-filled in transport) are *skipped*: no
+spectrum is formed, neither the clutter filter nor the tracker sees them (a zero-filled chirp would enter
+the clutter background and pull the path), and :meth:`Pipeline.process` returns ``LevelEstimate.none()``
+(NaN: the CLI writes an empty level). The tracker's next update then spans the gap (its rate bound uses the
+frames' times). Frames whose spectrum is unusable (all zero) also give NaN, decided by the tracker.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from typing import Any
+
+from radareye.config import RadarConfig
+from radareye.dsp.beamform import Beamformer, default_grid
+from radareye.dsp.clutter import ClutterFilter, make_clutter
+from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+from radareye.estimate import LevelEstimate
+from radareye.frame import RadarFrame
+from radareye.track.base import Tracker, make_tracker
+
+
+class Pipeline:
+    """Beamformer + clutter filter + tracker for one waveform and mount.
+
+    Args:
+        cfg: the waveform of the frames.
+        geometry: the mount (range -> level, default grid).
+        tracker: a registered tracker name (:data:`radareye.track.base.TRACKERS`) or a built tracker on
+            ``grid``.
+        clutter: ``None``/``"none"`` (no suppression), a :data:`radareye.dsp.clutter.CLUTTER_FILTERS` name
+            (options in ``clutter_options``) or a built filter with ``update(r) -> r``.
+        grid: the AoA-ToF grid; default :func:`radareye.dsp.beamform.default_grid` for ``geometry``.
+        tracker_options: keyword options of the tracker (when ``tracker`` is a name).
+        window: the beamformer's sample window (``"none"`` or ``"hann"``).
+        clutter_options: keyword options of the clutter filter (when ``clutter`` is a name).
+
+    Attributes:
+        last_spectrum: the :class:`Spectrum` of the last processed frame (None after a skipped one).
+    """
+
+    def __init__(
+        self,
+        cfg: RadarConfig,
+        geometry: MountGeometry,
+        tracker: str | Tracker = "physics",
+        clutter: str | ClutterFilter | None = None,
+        grid: AoaTofGrid | None = None,
+        tracker_options: dict[str, Any] | None = None,
+        window: str = "none",
+        clutter_options: dict[str, Any] | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.geometry = geometry
+        self.grid = grid if grid is not None else default_grid(cfg, geometry)
+        if clutter is None or clutter == "none":
+            self.clutter: ClutterFilter | None = None
+        elif isinstance(clutter, str):
+            self.clutter = make_clutter(clutter, cfg, geometry, **(clutter_options or {}))
+        else:
+            self.clutter = clutter
+        self.beamformer = Beamformer(cfg, self.grid, window=window, clutter=self.clutter)
+        if isinstance(tracker, str):
+            self.tracker = make_tracker(tracker, self.grid, geometry, **(tracker_options or {}))
+        else:
+            if tracker.grid.shape != self.grid.shape:
+                raise ValueError(f"tracker built for grid {tracker.grid.shape}, pipeline grid is {self.grid.shape}")
+            self.tracker = tracker
+        self.tracker.set_waveform(cfg.freqs_hz, self.beamformer.spacing_m)
+        self.last_spectrum: Spectrum | None = None
+        self.frames_skipped = 0
+
+    def reset(self, initial: LevelEstimate | None = None) -> None:
+        """Start over: the tracker from ``initial`` (or its own start), the clutter filter's learnt state."""
+        self.tracker.reset(initial)
+        if self.clutter is not None and hasattr(self.clutter, "reset"):
+            self.clutter.reset()
+        self.last_spectrum = None
+        self.frames_skipped = 0
+
+    def spectrum(self, frame: RadarFrame) -> Spectrum:
+        """The frame's AoA-ToF spectrum (chirps combined, clutter filter updated)."""
+        return self.beamformer.process(frame)
+
+    def process(self, frame: RadarFrame) -> LevelEstimate:
+        """One raw frame -> its level estimate (NaN for frames with lost bytes; see the module docstring)."""
+        if not frame.complete:
+            self.last_spectrum = None
+            self.frames_skipped += 1
+            return LevelEstimate.none()
+        spec = self.beamformer.process(frame)
+        self.last_spectrum = spec
+        return self.tracker.update(spec)
+
+    def run(self, frames: Iterable[RadarFrame]) -> Iterator[tuple[RadarFrame, LevelEstimate]]:
+        """(frame, estimate) for every frame of ``frames``, in order."""
+        for frame in frames:
+            yield frame, self.process(frame)

@@ -1,0 +1,160 @@
+"""The physics tracker: incremental DP == literal loops == brute-force enumeration; options; bounded memory."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+from radareye.estimate import LevelEstimate
+from radareye.track.base import opening_mask
+from radareye.track.literal import LiteralPhysicsTracker, brute_force_path, path_cost
+from radareye.track.physics import PhysicsTracker
+
+GEO = MountGeometry(radar_height_m=0.30, container_radius_m=0.04, container_height_m=0.10)
+
+
+def _grid(n_a: int, n_r: int) -> AoaTofGrid:
+    return AoaTofGrid(np.linspace(-0.3, 0.3, n_a), np.linspace(0.21, 0.31, n_r))
+
+
+def _spectra(grid: AoaTofGrid, n: int, seed: int) -> list[Spectrum]:
+    rng = np.random.default_rng(seed)
+    return [
+        Spectrum(rng.random(grid.shape).astype(np.float32), grid, np.zeros((4, 8), np.complex64), t, 0.02 * t)
+        for t in range(n)
+    ]
+
+
+OPTION_SETS = [
+    {},
+    {"monotone": True},
+    {"max_flow_ml_per_s": None, "opening_window": False},
+    {"init_frames": 0, "q": 3},
+    {"q": 7, "w": 2.0, "penalty_unit": "cell"},
+    {"init_frames": 0, "max_flow_ml_per_s": 20.0, "monotone": True, "slosh_cells": 1},
+]
+
+
+@pytest.mark.parametrize("options", OPTION_SETS)
+def test_incremental_equals_literal_on_random_spectra(options: dict) -> None:
+    grid = _grid(5, 11)
+    fast = PhysicsTracker(grid, GEO, history=64, **options)
+    lit = LiteralPhysicsTracker(grid, GEO, **options)
+    for s in _spectra(grid, 40, seed=len(str(options))):
+        a, b = fast.update(s), lit.update(s)
+        assert a.bin == b.bin
+        assert a.level_cm == pytest.approx(b.level_cm, abs=1e-9)
+    np.testing.assert_array_equal(fast.path(), lit.path())
+
+
+def test_pinned_start_equals_literal_and_starts_next_to_it() -> None:
+    grid = _grid(4, 9)
+    start = LevelEstimate(level_cm=float("nan"), bin=(2, 4))
+    fast = PhysicsTracker(grid, GEO, opening_window=False, max_flow_ml_per_s=None)
+    lit = LiteralPhysicsTracker(grid, GEO, opening_window=False, max_flow_ml_per_s=None)
+    fast.reset(start)
+    lit.reset(start)
+    for s in _spectra(grid, 25, seed=3):
+        assert fast.update(s).bin == lit.update(s).bin
+    np.testing.assert_array_equal(fast.path(), lit.path())
+    first = fast.path()[0]
+    assert abs(first[0] - 2) <= 2 and abs(first[1] - 4) <= 2  # inside the Q x Q window of the start
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_literal_equals_brute_force_enumeration(seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    grid = _grid(2, 3)
+    powers = [rng.random(grid.shape) for _ in range(4)]
+    opts = dict(q=3, normalize="none", init_frames=0, max_flow_ml_per_s=None, opening_window=False, refine=None)
+    lit = LiteralPhysicsTracker(grid, GEO, penalty_unit="cell", **opts)
+    fast = PhysicsTracker(grid, GEO, penalty_unit="cell", **opts)
+    for t, p in enumerate(powers):
+        s = Spectrum(p, grid, np.zeros((4, 8), np.complex64), t, 0.02 * t)
+        lit.update(s)
+        fast.update(s)
+    best = brute_force_path(powers, q=3)
+    assert [tuple(c) for c in lit.path()] == best
+    assert [tuple(c) for c in fast.path()] == best
+    # and the enumerated optimum is no worse than, e.g., the per-frame argmax path when that one is allowed
+    argmax_path = [divmod(int(np.argmax(p)), 3) for p in powers]
+    if all(abs(a[0] - b[0]) <= 1 and abs(a[1] - b[1]) <= 1 for a, b in zip(argmax_path, argmax_path[1:])):
+        assert (
+            path_cost(powers, best) - powers[0][best[0]] <= path_cost(powers, argmax_path) - powers[0][argmax_path[0]]
+        )
+
+
+def test_path_backtracks_to_a_revised_past() -> None:
+    """A late frame can change which past cells lie on the best path: path() reflects the revision."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.2, 0.3, 7))
+    opts = dict(q=3, normalize="none", init_frames=0, max_flow_ml_per_s=None, opening_window=False, refine=None)
+    tr = PhysicsTracker(grid, GEO, penalty_unit="cell", **opts)
+    p = np.zeros((3, 1, 7))
+    p[0, 0, 2] = p[0, 0, 4] = 1.0  # tie at slot 0 between cells 2 and 4
+    p[1, 0, 3] = 1.0
+    p[2, 0, 5] = 3.0  # slot 2 decides: reachable from 4 via 4 -> 4/5 ...
+    for t in range(3):
+        tr.update(Spectrum(p[t], grid, None, t, 0.02 * t))
+    path = tr.path()[:, 1].tolist()
+    assert path[2] == 5 and abs(path[1] - path[2]) <= 1 and abs(path[0] - path[1]) <= 1
+
+
+def test_history_ring_keeps_memory_bounded_and_path_complete() -> None:
+    grid = _grid(3, 6)
+    tr = PhysicsTracker(grid, GEO, history=16, init_frames=0, opening_window=False)
+    n = 200
+    for s in _spectra(grid, n, seed=5):
+        tr.update(s)
+    assert tr._code1.shape[0] == 16  # noqa: SLF001 - the ring does not grow
+    path = tr.path()
+    assert path.shape == (n, 2) and (path >= 0).all()
+    steps = np.abs(np.diff(path, axis=0))
+    # within the live (uncommitted) part of the ring every step respects the Q x Q window
+    assert (steps[-8:] <= 2).all()
+
+
+def test_unusable_spectrum_gives_nan_and_no_path_cell() -> None:
+    grid = _grid(3, 6)
+    tr = PhysicsTracker(grid, GEO, init_frames=0)
+    good = _spectra(grid, 3, seed=1)
+    tr.update(good[0])
+    est = tr.update(Spectrum(np.zeros(grid.shape, np.float32), grid, None, 1, 0.02))
+    assert not est.valid and est.bin == (-1, -1)
+    tr.update(good[2])
+    path = tr.path()
+    assert path.shape == (3, 2) and tuple(path[1]) == (-1, -1) and (path[[0, 2]] >= 0).all()
+
+
+def test_opening_window_excludes_cells_outside_the_opening() -> None:
+    grid = AoaTofGrid(np.linspace(-0.6, 0.6, 13), np.linspace(0.21, 0.31, 6))
+    mask = opening_mask(grid, GEO)
+    # at 0.25 m an off-axis angle of 0.6 rad lands 0.25 * sin(0.6) = 14 cm from the axis: outside a 4 cm opening
+    assert not mask[0].any() and not mask[-1].any() and mask[6].all()
+    p = np.full(grid.shape, 0.1, dtype=np.float32)
+    p[0, 3] = 1.0  # strongest echo outside the opening
+    p[6, 3] = 0.5
+    tr = PhysicsTracker(grid, GEO, init_frames=0)
+    est = tr.update(Spectrum(p, grid, None, 0, 0.0))
+    assert est.bin == (6, 3)
+    assert PhysicsTracker(grid, GEO, init_frames=0, opening_window=False).update(
+        Spectrum(p, grid, None, 0, 0.0)
+    ).bin == (0, 3)
+
+
+def test_monotone_forbids_falling_level() -> None:
+    """With monotone on, a surface echo that moves away (level falls) by many cells is not followed."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.20, 0.30, 41))
+    opts = dict(init_frames=0, opening_window=False, max_flow_ml_per_s=None, refine=None)
+    mono, free = PhysicsTracker(grid, GEO, monotone=True, **opts), PhysicsTracker(grid, GEO, **opts)
+    mono.reset(LevelEstimate(float("nan"), bin=(0, 10)))  # the static pre-pour level
+    free.reset(LevelEstimate(float("nan"), bin=(0, 10)))
+    j = np.arange(41)
+    for t in range(30):
+        centre = 10 + t  # range grows one cell per frame: the level falls
+        p = np.exp(-0.5 * ((j - centre) / 3.0) ** 2)[None, :]
+        s = Spectrum(p, grid, None, t, 0.02 * t)
+        em, ef = mono.update(s), free.update(s)
+    assert ef.bin[1] >= 37
+    assert em.bin[1] <= 10
+    assert (np.diff(mono.path()[:, 1]) <= 0).all()
