@@ -258,15 +258,20 @@ def make_stage(
 
 register_stage("peak", "radareye.measure.peak:PeakStage", "argmax of the spectrum + parabolic interpolation")
 register_stage("zoom", "radareye.measure.peak:ZoomStage", "argmax + zoom DFT around the peak")
+register_stage(
+    "ml", "radareye.measure.peak:ZoomStage", "argmax + zoom DFT + Newton: single-echo maximum likelihood", method="ml"
+)
 register_stage("phase", "radareye.measure.peak:PhaseStage", "zoom DFT + inter-frame phase refinement")
 register_stage(
     "esprit",
     "radareye.measure.esprit:EspritStage",
     "ESPRIT on the band-limited samples + least squares with the learned static clutter in the model",
+    n_iter=2,
 )
 register_stage(
     "esprit-free",
     "radareye.measure.esprit:EspritStage",
     "ESPRIT + least squares, no clutter model (every echo free)",
     use_static=False,
+    n_iter=3,
 )

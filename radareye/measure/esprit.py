@@ -68,6 +68,19 @@ from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.measure.base import Candidate, MeasureError, MeasureStage, StaticModel, check_r
 
 
+def _solve_pd(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve gram @ x = rhs for a Hermitian positive-definite ``gram`` (LAPACK ?posv, Cholesky; far less
+    call overhead than ``numpy.linalg.solve`` on these tiny systems). Falls back to a least-squares solve
+    when ``gram`` is numerically singular (coincident poles)."""
+    from scipy.linalg import lapack
+
+    fn = lapack.zposv if np.iscomplexobj(gram) or np.iscomplexobj(rhs) else lapack.dposv
+    _, x, info = fn(gram, rhs)
+    if info != 0:
+        return np.linalg.lstsq(gram, rhs, rcond=None)[0]
+    return x
+
+
 def mdl_order(eigvals: np.ndarray, n_snapshots: int, max_order: int) -> int:
     """Model order by Rissanen's minimum description length (Wax & Kailath 1985).
 
@@ -109,18 +122,25 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     if n_rows < 2 or n_cols < 1:
         raise MeasureError(f"esprit_poles: {n} samples are too few for a Hankel matrix of {n_rows} rows")
     idx = np.arange(n_rows)[:, None] + np.arange(n_cols)[None, :]
-    h = y[:, idx]  # [ch, L, cols]
-    h = np.concatenate([h, np.conj(h[:, ::-1, ::-1])], axis=0)  # forward-backward
-    h = h.transpose(1, 0, 2).reshape(n_rows, -1)
-    cov = h @ h.conj().T  # [L, L]
-    lam, vec = np.linalg.eigh(cov)  # ascending
+    h = y[:, idx].transpose(1, 0, 2).reshape(n_rows, -1)  # [L, channels * cols]: channels as snapshots
+    cov = h @ h.conj().T
+    cov = cov + np.conj(cov[::-1, ::-1])  # forward-backward average (poles on the unit circle)
+    n_snap = 2 * h.shape[1]
+    from scipy.linalg import lapack
+
+    lam, vec, info = lapack.zheevd(cov)  # ascending eigenvalues
+    if info != 0:
+        lam, vec = np.linalg.eigh(cov)
     cap = min(max_order, n_rows - 1)
-    p = mdl_order(lam, h.shape[1], cap) if order is None else min(int(order), cap)
+    p = mdl_order(lam, n_snap, cap) if order is None else min(int(order), cap)
     if p == 0:
         return np.zeros(0, dtype=np.complex128)
     u = vec[:, ::-1]
     us = u[:, :p]
-    phi = np.linalg.lstsq(us[:-1], us[1:], rcond=None)[0]
+    u1 = us[:-1]
+    phi = _solve_pd(u1.conj().T @ u1, u1.conj().T @ us[1:])  # least-squares rotational invariance
+    if p == 1:
+        return phi[0].astype(np.complex128)
     return np.linalg.eigvals(phi)
 
 
@@ -171,6 +191,7 @@ class EspritStage(MeasureStage):
         self.merge_bins = float(merge_bins)
         self.release_sigma = float(release_sigma)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
+        self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
         if self.max_order < 1:
             raise MeasureError(f"EspritStage: max_order must be >= 1, got {max_order}")
 
@@ -215,8 +236,12 @@ class EspritStage(MeasureStage):
         tapers = dpss(n_k, nw, n_basis)  # [n_basis, K], orthonormal rows
         self._basis_c = np.ascontiguousarray((tapers * np.conj(mix)[None, :]).conj().T)  # [K, n_basis]
         self.n_basis = n_basis
+        # one product gives both branches; value and derivative columns of the model in one product
+        self._proj = np.ascontiguousarray(np.concatenate([self._fdec, self._basis_c], axis=1))
+        self._basis2 = np.ascontiguousarray(np.concatenate([self._basis_c, (1j * k)[:, None] * self._basis_c], axis=1))
         self.static: StaticModel | None = None
         self._static_omega = np.zeros(0)
+        self._static_dec = np.zeros((0, n_dec), dtype=np.complex128)
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -229,10 +254,10 @@ class EspritStage(MeasureStage):
     def _columns(self, omega: np.ndarray, deriv: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """Model columns in the basis: v_p = e(omega_p) @ conj(basis), complex [P, n_basis] (and d/domega)."""
         e = np.exp(1j * np.outer(omega, self._k))
-        v = e @ self._basis_c
         if not deriv:
-            return v, None
-        return v, (e * (1j * self._k)[None, :]) @ self._basis_c
+            return e @ self._basis_c, None
+        vv = e @ self._basis2
+        return vv[:, : self.n_basis], vv[:, self.n_basis :]
 
     def _sin_phi(self, amps: np.ndarray) -> np.ndarray:
         """sin(angle) of each echo from its per-antenna amplitudes [P, M]: the phase step between
@@ -281,22 +306,24 @@ class EspritStage(MeasureStage):
                 v_free, dv = self._columns(om, True)
                 a[:nb, q:] = v_free.T
             ah = a.conj().T
-            gram = ah @ a
-            coef = np.linalg.solve(gram, ah @ b)  # [Q+P, M]
-            res = b - a @ coef
             if p == 0 or it == self.n_iter:
+                coef = _solve_pd(ah @ a, ah @ b)  # [Q+P, M]
+                res = b - a @ coef
                 break
-            # Kaufman Jacobian of the residual w.r.t. the free poles: P_perp (dv_p coef_p,m), [rows, M, P]
-            d = np.zeros((nb + q, self.n_rx, p), dtype=np.complex128)
-            d[:nb] = dv.T[:, None, :] * coef[q:].T[None, :, :]
-            flat = d.reshape(nb + q, -1)
-            flat = flat - a @ np.linalg.solve(gram, ah @ flat)
-            jac = flat.reshape(-1, p)
-            gram_j = np.real(jac.conj().T @ jac)
-            grad = np.real(jac.conj().T @ res.reshape(-1))
-            try:
-                delta = np.linalg.solve(gram_j, grad)
-            except np.linalg.LinAlgError:
+            # Kaufman Jacobian of the residual w.r.t. the free poles: P_perp (dv_p coef_p,m), [rows, M, P];
+            # the amplitudes and the projection come from one solve with the normal matrix
+            dvt = np.zeros((nb + q, p), dtype=np.complex128)
+            dvt[:nb] = dv.T
+            sol = _solve_pd(ah @ a, ah @ np.concatenate([b, dvt], axis=1))
+            coef = sol[:, : self.n_rx]
+            res = b - a @ coef
+            # J[(r, m), p] = pdv[r, p] * c[p, m] with pdv = P_perp dv: its normal matrix and gradient factor
+            pdv = dvt - a @ sol[:, self.n_rx :]  # [rows, P]
+            c = coef[q:]  # [P, M]
+            gram_j = np.real((pdv.conj().T @ pdv) * (c.conj() @ c.T))
+            grad = np.real(np.sum(c.conj() * (pdv.conj().T @ res), axis=1))
+            delta = _solve_pd(gram_j, grad)
+            if not np.all(np.isfinite(delta)):
                 break
             delta = np.clip(delta, -step_max, step_max)
             om = om + delta
@@ -305,7 +332,7 @@ class EspritStage(MeasureStage):
                 v_free, _ = self._columns(om, False)
                 a[:nb, q:] = v_free.T
                 ah = a.conj().T
-                coef = np.linalg.solve(ah @ a, ah @ b)
+                coef = _solve_pd(ah @ a, ah @ b)
                 res = b - a @ coef
                 break
         dof = max(yb.size - (q + p) * self.n_rx - p, 1)
@@ -325,8 +352,8 @@ class EspritStage(MeasureStage):
         g = 0.5 * self.bin_m
         return (r > lo - g) & (r < hi + g)
 
-    def _initial_poles(self, x: np.ndarray, max_order: int) -> np.ndarray:
-        y = x @ self._fdec  # [M, n_dec]
+    def _initial_poles(self, y: np.ndarray, max_order: int) -> np.ndarray:
+        """ESPRIT poles [rad/sample] inside the window from the decimated samples y [M, n_dec]."""
         z = esprit_poles(y, None, max_order)
         omega = self.omega_c + np.angle(z) / self.decimation
         return np.sort(omega[self._in_band(omega)])
@@ -334,24 +361,17 @@ class EspritStage(MeasureStage):
     def _candidates(
         self, omega: np.ndarray, amps: np.ndarray, om_std: np.ndarray, noise_var: float, labels: list[str]
     ) -> list[Candidate]:
-        sin_phi = self._sin_phi(amps) if amps.shape[0] else np.zeros(0)
-        rng_m = self._omega_to_range(omega, sin_phi)
-        m = np.arange(self.n_rx)
-        steer = np.exp(2j * math.pi * self.f0_hz * m[None, :] * self.spacing_m * sin_phi[:, None] / C_M_PER_S)
-        a_mean = np.mean(amps * steer, axis=1) if amps.shape[0] else np.zeros(0, dtype=complex)
-        out = []
-        for i in range(omega.shape[0]):
-            score = abs(a_mean[i]) ** 2 / noise_var if noise_var > 0 else math.nan
-            out.append(
-                Candidate(
-                    range_m=float(rng_m[i]),
-                    angle_rad=float(math.asin(sin_phi[i])),
-                    amplitude=complex(a_mean[i]),
-                    score=float(score),
-                    label=labels[i],
-                    range_std_m=float(om_std[i] / self.beta),
-                )
-            )
+        if omega.shape[0] == 0:
+            return []
+        sin_phi = self._sin_phi(amps)
+        rng_m = self._omega_to_range(omega, sin_phi).tolist()
+        steer = np.exp(1j * self._steer_phase * sin_phi[:, None])  # removes the array phase of each echo
+        a_mean = np.mean(amps * steer, axis=1)
+        score = (np.abs(a_mean) ** 2 / noise_var if noise_var > 0 else np.full(omega.shape[0], math.nan)).tolist()
+        ang = np.arcsin(sin_phi).tolist()
+        std = (om_std / self.beta).tolist()
+        a_list = a_mean.tolist()
+        out = [Candidate(rng_m[i], ang[i], a_list[i], score[i], labels[i], std[i]) for i in range(omega.shape[0])]
         out.sort(key=lambda c: -abs(c.amplitude))
         return out
 
@@ -359,6 +379,7 @@ class EspritStage(MeasureStage):
     def reset(self) -> None:
         self.static = None
         self._static_omega = np.zeros(0)
+        self._static_dec = np.zeros((0, self.n_dec), dtype=np.complex128)
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -377,7 +398,7 @@ class EspritStage(MeasureStage):
         yb_all = xs @ self._basis_c  # [T, M, n_basis]
         yb_mean = yb_all.mean(axis=0)
         noise_var = float(np.mean(np.abs(yb_all - yb_mean) ** 2) * n_t / (n_t - 1))
-        omega0 = self._initial_poles(mean, self.static_max_order)
+        omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order)
         none = np.zeros(0)
         empty = np.zeros((0, self.n_rx), dtype=np.complex128)
         om, amps, _, _, _ = self._fit(yb_mean, omega0, none, empty, none, noise_var / n_t)
@@ -405,6 +426,7 @@ class EspritStage(MeasureStage):
             surface_range_m=math.nan if surface_range_m is None else float(surface_range_m),
         )
         self._static_omega = om
+        self._static_dec = np.exp(1j * np.outer(om, self._k)) @ self._fdec  # [Q, n_dec]
         return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
@@ -413,10 +435,12 @@ class EspritStage(MeasureStage):
         ``prior_range_m`` seeds a free pole when ESPRIT found none near it (e.g. the surface within
         ``merge_bins`` of nothing but noise-level evidence)."""
         x = check_r(self.cfg, spectrum).astype(np.complex128)
-        yb = x @ self._basis_c  # [M, n_basis]
+        both = x @ self._proj
+        y = both[:, : self.n_dec]  # decimated samples [M, n_dec] (ESPRIT)
+        yb = both[:, self.n_dec :]  # the frame in the band basis [M, n_basis] (least squares)
         st = self.static if self.use_static else None
         if st is None or st.size == 0:
-            omega0 = self._initial_poles(x, self.max_order)
+            omega0 = self._initial_poles(y, self.max_order)
             if omega0.shape[0] == 0 and prior_range_m is not None:
                 omega0 = np.array([self.beta * prior_range_m])
             none = np.zeros(0)
@@ -425,8 +449,7 @@ class EspritStage(MeasureStage):
 
         om_c = self._static_omega
         # initial free poles: ESPRIT on the frame minus the mean clutter (used for the start only)
-        x0 = x - st.amplitudes.T @ np.exp(1j * np.outer(om_c, self._k))
-        omega0 = self._initial_poles(x0, self.max_order)
+        omega0 = self._initial_poles(y - st.amplitudes.T @ self._static_dec, self.max_order)
         gap = self.merge_bins * self.bin_omega
         released = np.zeros(om_c.shape[0], dtype=bool)
         kept = []
