@@ -141,13 +141,13 @@ def _fig2(plt: Any, res: Path, summary: dict) -> list:
     ref = spectra.max()
     fig, axes = plt.subplots(1, 2, figsize=(COLUMN_WIDTH_IN, 1.9), sharey=True, constrained_layout=True)
     im = None
-    for ax, sp, fi, title in zip(axes, spectra, frames, ("static (before pouring)", "during pouring"), strict=True):
+    for ax, sp, fi, title in zip(axes, spectra, frames, ("static", "pouring"), strict=True):
         db = 20.0 * np.log10(np.maximum(sp, ref * 1e-4) / ref)
         im = ax.pcolormesh(ang_deg, rng_cm, db.T, shading="nearest", cmap="viridis", vmin=-40, vmax=0)
         truth_r = (float(d["radar_height_m"]) - d["truth_level_cm"][fi] / 100.0) * 100.0
         ax.axhline(truth_r, color="w", ls="--", lw=0.7)
         ax.set_title(f"{title}, t = {d['time_s'][fi]:.1f} s")
-        ax.set_xlabel("angle from boresight [deg]")
+    fig.supxlabel("angle from boresight [deg]", fontsize=8)
     axes[0].set_ylabel("one-way range [cm]")
     axes[0].invert_yaxis()
     cb = fig.colorbar(im, ax=axes, shrink=0.9, pad=0.02)
@@ -185,7 +185,7 @@ def _fig3(plt: Any, res: Path, summary: dict) -> list:
     ax.set_ylim(rng_cm[-1], rng_cm[0])
     ax.legend(loc="lower left", framealpha=0.6, markerscale=4)
     cb = fig.colorbar(im, ax=ax, pad=0.02)
-    cb.set_label("power per frame [dB]")
+    cb.set_label("power re. frame max [dB]")
     ax.set_title(f"spectrum evolution, {t['scenario']} seed {t['seed']}")
     return [("fig3_evolution", fig)]
 

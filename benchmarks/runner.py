@@ -76,7 +76,7 @@ TRIAL_ARRAYS = {
     "grid_angles_rad": "float64 [A] (save_spectra)",
     "grid_ranges_m": "float64 [R] (save_spectra)",
     "profile": "float32 [T, R] max over angle of each frame's spectrum (save_spectra)",
-    "spectrum_frames": "int64 [2] frames of the two saved spectra: static (pre-pour), pouring (save_spectra)",
+    "spectrum_frames": "int64 [2] frames of the saved spectra: static (after the pour, else frame 0), mid-pour",
     "spectra": "float32 [2, A, R] the spectra at spectrum_frames (save_spectra)",
 }
 
@@ -245,7 +245,8 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
         data["path_range_m"][k] = _path_ranges(pipe, n)
     if beamformer is not None and spectra:
         pouring = data["pouring"]
-        static_idx = 0
+        # the static spectrum: the last frame when the pour has ended by then (liquid at rest), else frame 0
+        static_idx = n - 1 if pouring.any() and not pouring[-1] else 0
         pour_idx = int(np.flatnonzero(pouring)[pouring.sum() // 2]) if pouring.any() else n - 1
         data["grid_angles_rad"] = np.asarray(beamformer.grid.angles_rad, dtype=np.float64)
         data["grid_ranges_m"] = np.asarray(beamformer.grid.ranges_m, dtype=np.float64)
@@ -653,11 +654,11 @@ def pooled_table(results: Sequence[TrialResult], lock_threshold_cm: float = 2.0)
     for key in order:
         group, case, name = key
         parts = buckets[key]
-        est = np.concatenate([r.data["est_level_cm"][k] for r, k in parts])
+        est = np.concatenate([r.data["est_level_cm"][kk] for r, kk in parts])
         if not np.isfinite(est).any():
             continue
         truth = np.concatenate([r.data["truth_level_cm"] for r, _ in parts])
-        lat = np.concatenate([r.data["latency_ms"][k] for r, _ in parts])
+        lat = np.concatenate([r.data["latency_ms"][kk] for r, kk in parts])
         pouring = np.concatenate([r.data["pouring"] for r, _ in parts])
         # time continues across trials so that lock-loss episodes never join two trials
         times, offset = [], 0.0

@@ -82,7 +82,7 @@ def toy_data(spec: TrialSpec) -> dict[str, np.ndarray]:
         "est_level_cm": est,
         "est_range_m": 0.3 - est / 100.0,
         "confidence": np.ones_like(est),
-        "latency_ms": np.full_like(est, 0.1),
+        "latency_ms": 0.1 * (1.0 + np.arange(len(spec.trackers)))[:, None] + 0.01 * rng.random(est.shape),
         "path_range_m": 0.3 - est / 100.0,
         "radar_height_m": np.float64(0.3),
         "container_radius_m": np.float64(0.04),
@@ -144,6 +144,13 @@ def test_toy_suite_results_csv_and_summary(tmp_path) -> None:
             errs.append(np.abs(z["est_level_cm"][0] - z["truth_level_cm"]))
     assert pooled["median_err_cm"] == pytest.approx(np.median(np.concatenate(errs)), rel=1e-5)
     assert pooled["n_trials"] == 2
+    lat = []
+    for seed in (7, 8):
+        with np.load(tmp_path / "trials" / f"pour-c00-s{seed}.npz") as z:
+            lat.append(z["latency_ms"][0])
+    assert pooled["latency_median_ms"] == pytest.approx(np.median(np.concatenate(lat)), rel=1e-5)
+    peak = next(r for r in s2["table"] if r["group"] == "pour" and r["case"] == "*" and r["tracker"] == "peak")
+    assert peak["latency_median_ms"] > 0.15  # the toy's second tracker takes 0.2 ms, the first 0.1 ms
     prov = s2["provenance"]
     assert prov["suite_sha256"] == suite.sha256 and prov["executor"] == "inline"
     assert set(prov["packages"]) >= {"numpy", "radareye"} and prov["machine"]["cpu_count"] >= 1
