@@ -35,7 +35,7 @@ COMMAND_ARGS: dict[str, tuple[int, ...]] = {
     "chirpCfg": (8,),
     "frameCfg": (7,),
     "advFrameCfg": (5,),
-    "subFrameCfg": (11,),
+    "subFrameCfg": (10,),
     "lowPower": (2,),
     "guiMonitor": (7,),
     "cfarCfg": (9,),
