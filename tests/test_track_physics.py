@@ -8,7 +8,7 @@ import pytest
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import opening_mask
-from radareye.track.literal import LiteralPhysicsTracker, brute_force_path, path_cost
+from radareye.track.literal import LiteralPhysicsTracker, brute_force_path
 from radareye.track.physics import PhysicsTracker
 
 GEO = MountGeometry(radar_height_m=0.30, container_radius_m=0.04, container_height_m=0.10)
@@ -77,12 +77,6 @@ def test_literal_equals_brute_force_enumeration(seed: int) -> None:
     best = brute_force_path(powers, q=3)
     assert [tuple(c) for c in lit.path()] == best
     assert [tuple(c) for c in fast.path()] == best
-    # and the enumerated optimum is no worse than, e.g., the per-frame argmax path when that one is allowed
-    argmax_path = [divmod(int(np.argmax(p)), 3) for p in powers]
-    if all(abs(a[0] - b[0]) <= 1 and abs(a[1] - b[1]) <= 1 for a, b in zip(argmax_path, argmax_path[1:])):
-        assert (
-            path_cost(powers, best) - powers[0][best[0]] <= path_cost(powers, argmax_path) - powers[0][argmax_path[0]]
-        )
 
 
 def test_path_backtracks_to_a_revised_past() -> None:

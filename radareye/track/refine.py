@@ -3,9 +3,9 @@
 Methods (``refine=`` option of the trackers):
 
 - ``None``: the cell's grid range (resolution = the grid's range step, 2.3 mm at the default grid).
-- ``"parabolic"`` (default): 3-point parabola through the spectrum along range at the tracked cell
-  (:func:`radareye.dsp.refine.parabolic_peak` on ``spectrum.power[i]``); costs about a microsecond, needs
-  nothing but the spectrum. At the edge of the grid or off a local maximum it returns the cell's range.
+- ``"parabolic"`` (default): from the tracked cell, climb along range (``spectrum.power[i]``) to the local
+  maximum of its lobe (at most ``max_climb`` cells), then a 3-point parabola through it
+  (:func:`radareye.dsp.refine.parabolic_peak`); a few microseconds, needs nothing but the spectrum.
 - ``"zoom"`` / ``"ml"``: :func:`radareye.dsp.refine.refine_range` on the received vector ``spectrum.r``
   (zoom DFT around the cell's range + parabola; ``ml`` adds Newton steps to the maximum-likelihood range),
   after removing the array phase of the surface echo's direction (``-tilt_rad``). They need the sampled
@@ -34,12 +34,15 @@ class RangeRefiner:
         method: one of :data:`REFINE_METHODS`.
         grid: the spectra's grid.
         geometry: mounting geometry (the surface echo's direction for the array-phase removal).
+        max_climb: cells the refinement may climb from the tracked cell to the lobe's local maximum along
+            range before the parabola (4 cells = 9 mm at the default grid, a fifth of a range bin).
     """
 
-    def __init__(self, method: str | None, grid: AoaTofGrid, geometry: MountGeometry) -> None:
+    def __init__(self, method: str | None, grid: AoaTofGrid, geometry: MountGeometry, max_climb: int = 4) -> None:
         if method not in REFINE_METHODS:
             raise ValueError(f"unknown refinement {method!r}; choose one of {REFINE_METHODS}")
         self.method = method
+        self.max_climb = int(max_climb)
         self.grid = grid
         self.geometry = geometry
         self._ranges = np.asarray(grid.ranges_m, dtype=np.float64)
@@ -57,6 +60,16 @@ class RangeRefiner:
         self._phase = _dsp.PhaseRangeTracker(self.freqs_hz) if self.freqs_hz is not None else None
 
     def _grid_range(self, power_row: np.ndarray, j: int) -> float:
+        # The tracked cell marks the echo's lobe; its peak may be a cell or two away (a path lags or leads
+        # by a cell between moves): climb to the local maximum, at most ``max_climb`` cells, then the parabola.
+        n = power_row.shape[0]
+        for _ in range(self.max_climb):
+            if j + 1 < n and power_row[j + 1] > power_row[j]:
+                j += 1
+            elif j > 0 and power_row[j - 1] > power_row[j]:
+                j -= 1
+            else:
+                break
         frac, _ = _dsp.parabolic_peak(power_row, j)
         return float(np.interp(frac, np.arange(self._ranges.shape[0]), self._ranges))
 
