@@ -293,7 +293,7 @@ class TargetLiquid:
     ROUGHNESS_GAIN_M_PER_SQRT_W = 2.4e-3  # 0.6 mm rms for the ~0.06 W impact of a 60 ml/s stream falling 10 cm
     ROUGHNESS_RISE_S = 0.08
     ROUGHNESS_DECAY_S = 0.6
-    FORCE_FLUCTUATION = 0.08  # rms fluctuating share of the impact momentum flux that drives slosh
+    FORCE_FLUCTUATION = 0.02  # rms fluctuating share of the impact momentum flux that drives slosh
     FORCE_BANDWIDTH_HZ = 8.0
 
     def __init__(
@@ -315,6 +315,29 @@ class TargetLiquid:
         self.roughness_m = self.ROUGHNESS_FLOOR_M
         self.noise = 0.0
         self.spilled_m3 = 0.0
+        self._depth_cached = -1.0
+        self._dt_cached = -1.0
+        self._ou = (0.0, 1.0)
+        self._rough_k = (1.0, 1.0)
+        self._noise_block: list[float] = []
+        self._noise_i = 0
+        self._modes = (0.0, 1.0, 0.0, 1.0)
+
+    def _update_modes(self, depth_m: float) -> None:
+        """Frequencies [rad/s] and modal masses [kg] of the two modes at ``depth_m``.
+
+        Axisymmetric: psi = J0(k0 r), int psi^2 dS = pi R^2 J0(k0 R)^2. Antisymmetric (wall amplitude):
+        psi = J1(k1 r) / J1(k1 R) cos(phi), int psi^2 dS = pi R^2 (1 - 1 / (k1 R)^2) / 2. Modal mass
+        ``rho int psi^2 dS / (k tanh(k h))`` (potential flow).
+        """
+        rho, r = self.liquid.density_kg_m3, self.radius_m
+        k0, k1 = _J1_ROOT / r, _J1P_ROOT / r
+        w0 = slosh_frequency_rad_s(r, depth_m, _J1_ROOT)
+        w1 = slosh_frequency_rad_s(r, depth_m, _J1P_ROOT)
+        m0 = rho * self.area_m2 * _J0_AT_J1_ROOT**2 / (k0 * math.tanh(k0 * depth_m))
+        m1 = rho * self.area_m2 * 0.5 * (1.0 - 1.0 / _J1P_ROOT**2) / (k1 * math.tanh(k1 * depth_m))
+        self._depth_cached = depth_m
+        self._modes = (w0, m0, w1, m1)
 
     @property
     def mean_level_m(self) -> float:
@@ -348,39 +371,46 @@ class TargetLiquid:
         force = rho * q * impact_speed_m_per_s  # momentum flux [N]
         power = 0.5 * rho * q * impact_speed_m_per_s**2  # impact power [W]
         # band-limited unit-variance noise (Ornstein-Uhlenbeck) for the force fluctuation
-        a = math.exp(-2.0 * math.pi * self.FORCE_BANDWIDTH_HZ * dt_s)
-        self.noise = a * self.noise + math.sqrt(1.0 - a * a) * float(self.rng.standard_normal())
+        if dt_s != self._dt_cached:
+            self._dt_cached = dt_s
+            a = math.exp(-2.0 * math.pi * self.FORCE_BANDWIDTH_HZ * dt_s)
+            self._ou = (a, math.sqrt(1.0 - a * a))
+            self._rough_k = (
+                1.0 - math.exp(-dt_s / self.ROUGHNESS_RISE_S),
+                1.0 - math.exp(-dt_s / self.ROUGHNESS_DECAY_S),
+            )
+        if self._noise_i >= len(self._noise_block):
+            self._noise_block = self.rng.standard_normal(1024).tolist()
+            self._noise_i = 0
+        self.noise = self._ou[0] * self.noise + self._ou[1] * self._noise_block[self._noise_i]
+        self._noise_i += 1
         f = self.FORCE_FLUCTUATION * self.liquid.slosh_gain * force * self.noise
         ix, iy = impact_xy_m
-        r_imp = min(math.hypot(ix, iy), self.radius_m)
         if depth > 1e-3:
-            # axisymmetric mode: psi = J0(k0 r) / J0(0); modal mass rho int psi^2 dS / (k tanh kh)
-            k0 = _J1_ROOT / self.radius_m
-            w0 = slosh_frequency_rad_s(self.radius_m, depth, _J1_ROOT)
-            m0 = rho * self.area_m2 * _J0_AT_J1_ROOT**2 / (k0 * math.tanh(k0 * depth))
-            psi0 = _bessel_j0(k0 * r_imp)
-            acc0 = -f * psi0 / m0 - 2 * self.zeta * w0 * self.slosh0_v - w0 * w0 * self.slosh0_m
-            self.slosh0_v += acc0 * dt_s
+            if depth != self._depth_cached:
+                self._update_modes(depth)
+            w0, m0, w1, m1 = self._modes
+            if f != 0.0:
+                r_imp = min(math.hypot(ix, iy), self.radius_m)
+                psi0 = _bessel_j0(_J1_ROOT * r_imp / self.radius_m)
+                psi1 = _bessel_j1(_J1P_ROOT * r_imp / self.radius_m) / _J1_AT_J1P_ROOT
+                cx, cy = (ix / r_imp, iy / r_imp) if r_imp > 1e-9 else (0.0, 0.0)
+                f0, f1x, f1y = -f * psi0 / m0, -f * psi1 * cx / m1, -f * psi1 * cy / m1
+            else:
+                f0 = f1x = f1y = 0.0
+            z = self.zeta
+            # semi-implicit Euler (symplectic): velocity first, then position
+            self.slosh0_v += (f0 - 2 * z * w0 * self.slosh0_v - w0 * w0 * self.slosh0_m) * dt_s
             self.slosh0_m += self.slosh0_v * dt_s
-            # antisymmetric mode, wall amplitude: psi = J1(k1 r) / J1(k1 R) cos(phi - phi_i)
-            k1 = _J1P_ROOT / self.radius_m
-            w1 = slosh_frequency_rad_s(self.radius_m, depth, _J1P_ROOT)
-            norm1 = 0.5 * (1.0 - 1.0 / _J1P_ROOT**2)  # int J1^2 r dr / (R^2 J1(kR)^2)
-            m1 = rho * math.pi * self.radius_m**2 * norm1 / (k1 * math.tanh(k1 * depth))
-            psi1 = _bessel_j1(k1 * r_imp) / _J1_AT_J1P_ROOT
-            cx, cy = (ix / r_imp, iy / r_imp) if r_imp > 1e-9 else (0.0, 0.0)
-            for comp, c in (("x", cx), ("y", cy)):
-                pos = getattr(self, f"slosh1_{comp}")
-                vel = getattr(self, f"slosh1_v{comp}")
-                acc = -f * psi1 * c / m1 - 2 * self.zeta * w1 * vel - w1 * w1 * pos
-                vel += acc * dt_s
-                setattr(self, f"slosh1_v{comp}", vel)
-                setattr(self, f"slosh1_{comp}", pos + vel * dt_s)
+            self.slosh1_vx += (f1x - 2 * z * w1 * self.slosh1_vx - w1 * w1 * self.slosh1_x) * dt_s
+            self.slosh1_x += self.slosh1_vx * dt_s
+            self.slosh1_vy += (f1y - 2 * z * w1 * self.slosh1_vy - w1 * w1 * self.slosh1_y) * dt_s
+            self.slosh1_y += self.slosh1_vy * dt_s
         # roughness relaxes towards the impact-driven value (rise fast, decay slow)
         target = self.liquid.roughness_gain * self.ROUGHNESS_GAIN_M_PER_SQRT_W * math.sqrt(max(power, 0.0))
         target = min(max(target, self.ROUGHNESS_FLOOR_M), self.ROUGHNESS_MAX_M)
-        tau = self.ROUGHNESS_RISE_S if target > self.roughness_m else self.ROUGHNESS_DECAY_S
-        self.roughness_m += (target - self.roughness_m) * (1.0 - math.exp(-dt_s / tau))
+        k = self._rough_k[0] if target > self.roughness_m else self._rough_k[1]
+        self.roughness_m += (target - self.roughness_m) * k
 
 
 def _bessel_j0(x: float) -> float:
@@ -443,8 +473,8 @@ class PourFluid:
     def surface_z_m(self) -> float:
         return self.bottom_z + self.target.mean_level_m
 
-    def step(self, t_s: float, dt_s: float, tilt_rad: float, lip_m: np.ndarray, direction: np.ndarray) -> None:
-        """Advance from ``t_s`` to ``t_s + dt_s``."""
+    def step(self, t_s: float, dt_s: float, tilt_rad: float, lip_m, direction) -> None:
+        """Advance from ``t_s`` to ``t_s + dt_s``; ``lip_m`` (x, y, z) world [m], ``direction`` (dx, dy) unit."""
         t_end = t_s + dt_s
         if self.source is not None:
             out = self.source.step(dt_s, tilt_rad)

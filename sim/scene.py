@@ -270,12 +270,12 @@ class PourScene:
         quat_c = np.zeros(4)
         err_r = np.zeros(3)
         out = np.empty((len(times), 7))
-        lam2 = 1e-4
+        lam2 = 1e-6
         eye6, eye7 = np.eye(6), np.eye(7)
         for i in range(len(times)):
             rot_t = _rot_y(float(tilt[i]))
             mujoco.mju_mat2Quat(quat_t, rot_t.ravel())
-            iters = 200 if i == 0 else 30
+            iters = 200 if i == 0 else 12
             for _ in range(iters):
                 data.qpos[qadr] = q
                 mujoco.mj_kinematics(model, data)
@@ -284,7 +284,7 @@ class PourScene:
                 mujoco.mju_mat2Quat(quat_c, data.site_xmat[sid])
                 mujoco.mju_subQuat(err_r, quat_t, quat_c)  # in the current frame -> world
                 err = np.concatenate([err_p, (data.site_xmat[sid].reshape(3, 3) @ err_r) * 0.1])
-                if float(err @ err) < 1e-11:
+                if float(err @ err) < 1e-10:
                     break
                 mujoco.mj_jacSite(model, data, jacp, jacr, sid)
                 jac = np.vstack([jacp[:, dadr], jacr[:, dadr] * 0.1])
@@ -392,38 +392,40 @@ class PourScene:
         tl = self._target_liquid(rng)
         source_flow = SourceFlow(src.inner_radius_m, src.inner_height_m, sc.source_initial_volume_ml * 1e-6)
         fluid = PourFluid(source_flow, tl, self.layout.target_xy_m, self.target_bottom_z_m)
-        t_max = float(times[-1])
+        n_steps = max(count - 1, 0) * steps
+        t_steps = np.minimum(np.arange(n_steps) * dt, float(times[-1]))
+        q_ref = spline(t_steps)
+        qd_ref = d_spline(t_steps)
+        qdd_ref = dd_spline(t_steps)
         prev_level = None
         self.min_lip_clearance_m = math.inf
         self.contacts_with_target = 0
         target_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "target")
-
+        xmat_src = data.xmat[body_src]
+        lip = data.site_xpos[lip_site]
+        j = 0
         for k in range(count):
             if k > 0:
                 for _ in range(steps):
-                    t = min(float(data.time), t_max)
-                    e = spline(t) - data.qpos[qadr]
-                    ed = d_spline(t) - data.qvel[dadr]
-                    qacc_full[:] = 0.0
-                    qacc_full[dadr] = dd_spline(t) + kp * e + kd * ed
+                    qacc_full[dadr] = (
+                        qdd_ref[j] + kp * (q_ref[j] - data.qpos[qadr]) + kd * (qd_ref[j] - data.qvel[dadr])
+                    )
                     mujoco.mj_mulM(model, data, tau_full, qacc_full)
                     data.ctrl[:n_arm] = tau_full[dadr] + data.qfrc_bias[dadr] - data.qfrc_passive[dadr]
-                    t0 = float(data.time)
                     mujoco.mj_step(model, data)
-                    # fluid from the simulated pose
-                    axis = data.xmat[body_src].reshape(3, 3)[:, 2]
-                    tilt_now = math.acos(max(-1.0, min(1.0, float(axis[2]))))
-                    lip = data.site_xpos[lip_site]
-                    horiz = np.array([axis[0], axis[1], 0.0])
-                    nh = float(np.linalg.norm(horiz))
-                    direction = horiz / nh if nh > 1e-9 else np.array([1.0, 0.0, 0.0])
-                    fluid.step(t0, dt, tilt_now, lip, direction)
-                    if fluid.source is not None and fluid.source.flow_m3_per_s > 0:
-                        self.min_lip_clearance_m = min(self.min_lip_clearance_m, float(lip[2]) - self.rim_z_m)
+                    # the fluid follows the simulated pose of the source
+                    ax, ay, az = float(xmat_src[2]), float(xmat_src[5]), float(xmat_src[8])
+                    tilt_now = math.acos(max(-1.0, min(1.0, az)))
+                    nh = math.hypot(ax, ay)
+                    direction = (ax / nh, ay / nh) if nh > 1e-9 else (1.0, 0.0)
+                    lip_xyz = (float(lip[0]), float(lip[1]), float(lip[2]))
+                    fluid.step(j * dt, dt, tilt_now, lip_xyz, direction)
+                    j += 1
+                    if source_flow.flow_m3_per_s > 0:
+                        self.min_lip_clearance_m = min(self.min_lip_clearance_m, lip_xyz[2] - self.rim_z_m)
                     for c in range(data.ncon):
                         con = data.contact[c]
-                        b1, b2 = model.geom_bodyid[con.geom1], model.geom_bodyid[con.geom2]
-                        if target_body in (b1, b2) and con.dist < 0:
+                        if con.dist < 0 and target_body in (model.geom_bodyid[con.geom1], model.geom_bodyid[con.geom2]):
                             self.contacts_with_target += 1
             yield self._frame_state(k, period, data, model, body_src, gripper_ids, fluid, tl, prev_level)
             prev_level = tl.centre_level_m()
@@ -451,7 +453,7 @@ class PourScene:
             for name, g in zip(("palm", "finger_left", "finger_right"), gripper_ids, strict=True)
         )
         t = k * period
-        pts, radii = fluid.stream(float(data.time))
+        pts, radii = fluid.stream(k * period)
         liquid = self._liquid_state(tl, prev_level, period)
         pouring = bool(fluid.source.flow_m3_per_s > 0.0 or fluid.parcels)
         return SceneState(
