@@ -3,7 +3,8 @@ consecutive frames.
 
 Each frame's range envelope is the spectrum's maximum over angle (float [n_range]); its local maxima are
 the frame's peaks. The estimate at frame t pools the peaks of the last ``window_frames`` frames (default 5),
-keeps the ``top_n`` (default 5) highest of them and averages their (parabolically refined) ranges with equal
+keeps the ``top_n`` (default 5) highest of them (fewer while the window is still filling: as many as
+frames in it, so a lone frame is not averaged with its own sidelobes) and averages their (parabolically refined) ranges with equal
 weight. When the surface is the strongest echo in every frame of the window this is a 5-frame moving average
 of the peak range; an interferer that is stronger in some frames pulls the average towards it (that is the
 baseline's weakness). ``bin`` reports the cell of the strongest peak of the current frame; confidence is
@@ -62,7 +63,7 @@ class SmoothTracker(Tracker):
         self._window.append((ranges, heights))
         all_r = np.concatenate([r for r, _ in self._window])
         all_h = np.concatenate([h for _, h in self._window])
-        top = np.argsort(-all_h, kind="stable")[: self.top_n]
+        top = np.argsort(-all_h, kind="stable")[: min(self.top_n, len(self._window))]
         r = float(all_r[top].mean())
         j0 = int(peaks[0])
         i0 = int(np.argmax(power[:, j0]))
