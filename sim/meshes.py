@@ -27,6 +27,7 @@ Meshes are built with ``trimesh`` (imported lazily); :func:`write_ply` writes a 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -151,13 +152,23 @@ def liquid_local_mesh(container: Container, liquid: Liquid, segments: int) -> tu
 
 def box_local_mesh(box: Box) -> tuple[np.ndarray, np.ndarray]:
     """A closed box centred at the origin of its frame: vertices [8, 3] [m], faces [12, 3] (outward)."""
-    import trimesh
-
     half = np.asarray(box.half_extents_m, float)
     if half.shape != (3,) or not np.all(half > 0):
         raise ValueError(f"box {box.name!r}: half_extents_m must be 3 positive values, got {box.half_extents_m}")
-    mesh = trimesh.creation.box(extents=2 * half)
-    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+    vertices, faces = _unit_box()
+    return vertices * half, faces
+
+
+@functools.cache
+def _unit_box() -> tuple[np.ndarray, np.ndarray]:
+    """trimesh's box of half extents 1 (vertices [8, 3], faces [12, 3]); scaled per box (read-only copies)."""
+    import trimesh
+
+    mesh = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    vertices, faces = np.asarray(mesh.vertices, float).copy(), np.asarray(mesh.faces, np.int64).copy()
+    vertices.flags.writeable = False
+    faces.flags.writeable = False
+    return vertices, faces
 
 
 def table_world_mesh(state: SceneState, half_size_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -74,7 +74,8 @@ def image_method_amplitude(cfg, material: str, range_m: float) -> complex:
 
 
 def shortest(echoes, label: str) -> int:
-    idx = [i for i, lbl in enumerate(echoes.label) if lbl == label]
+    """Index of the shortest ray-traced path labelled ``rt:<label>``."""
+    idx = [i for i, lbl in enumerate(echoes.label) if lbl == "rt:" + label]
     assert idx, f"no {label!r} path among {sorted(set(echoes.label))}"
     return idx[int(np.argmin(echoes.delay_s[idx]))]
 
@@ -151,7 +152,7 @@ def test_parked_parts_give_no_paths_and_the_scene_is_not_rebuilt(cfg, traced_met
     plate = Box("plate", Pose(centre, basis_with_z(radar - centre)), np.array([0.05, 0.05, 0.005]), "aluminium")
     with_box = synth.traced_echoes(make_state(frame=30, boxes=(plate,)))
     without = synth.traced_echoes(make_state(frame=31))
-    assert "gripper" in set(with_box.label)
+    assert "rt:gripper" in set(with_box.label)
     assert not any("gripper" in str(lbl) or "source" in str(lbl) for lbl in without.label)
     assert synth._scene is scene and len(scene.objects) == n_objects
 
@@ -166,5 +167,62 @@ def test_container_paths_are_left_to_the_analytic_model(cfg, traced_metal_table)
     assert full.delay_s[k] * C_M_PER_S / 2 == pytest.approx(surface_range_m, abs=1e-6)
     assert abs(full.amplitude[k]) == pytest.approx(abs(image_method_amplitude(cfg, "water", surface_range_m)), rel=0.01)
     kept = traced_metal_table.traced_echoes(state)
-    roles = {r for lbl in kept.label for r in str(lbl).split("+")}
-    assert not any(set(str(lbl).split("+")) <= {"target", "liquid"} for lbl in kept.label), roles
+    assert all(str(lbl).startswith("rt:") for lbl in kept.label)
+    assert not any(set(str(lbl)[3:].split("+")) & {"target", "liquid"} for lbl in kept.label), set(kept.label)
+
+
+def test_static_surface_echo_agrees_with_the_analytic_synthesizer(cfg) -> None:
+    """The issue's cross-check. The analytic surface term (image method) and Sionna's geometric-optics
+    surface path on a static, flat, smooth surface: range within 0.5 mm, amplitude within 1 % (measured:
+    4e-8 m and 3e-8 relative; both use sim.materials' water). The full synthesizer uses the analytic term."""
+    _sionna_or_skip()
+    from sim.echo.analytic import AnalyticSynthesizer
+    from sim.echo.sionna_rt import SionnaSynthesizer
+
+    state = make_state(target_x_m=0.0, radar_z_m=0.35, level_m=0.05)
+    analytic = AnalyticSynthesizer(cfg).echoes(state)
+    (ka,) = np.flatnonzero(analytic.label == "surface")
+    synth = SionnaSynthesizer(cfg, diffraction=False, edge_diffraction=False)
+    traced = synth.traced_echoes(state, include_container=True)
+    kt = shortest(traced, "liquid")
+    range_a_m, range_t_m = (x * C_M_PER_S / 2 for x in (analytic.delay_s[ka], traced.delay_s[kt]))
+    assert abs(range_a_m - range_t_m) < 0.5e-3
+    assert abs(range_t_m - (0.35 - 0.052)) < 1e-6
+    assert traced.amplitude[kt] == pytest.approx(analytic.amplitude[ka], rel=0.01)
+    full = synth.echoes(state)
+    (kf,) = np.flatnonzero(full.label == "surface")
+    assert full.delay_s[kf] == analytic.delay_s[ka] and full.amplitude[kf] == analytic.amplitude[ka]
+    assert not any("liquid" in str(lbl) for lbl in full.label)  # the GO surface path is not counted twice
+
+
+def test_short_pouring_scene_on_the_cpu(cfg) -> None:
+    """A few frames of the MuJoCo pouring scene through the registry: ADC cubes, clutter from the ray
+    tracer, the container terms from the analytic model, no container-only traced path."""
+    _sionna_or_skip()
+    pytest.importorskip("mujoco", reason="the pouring scene needs MuJoCo")
+    from sim.echo.analytic import AnalyticSynthesizer
+    from sim.echo.base import load_synthesizer
+    from sim.scene import PourScene
+
+    states = list(PourScene("pour-basic-v1", seed=0).states(n_frames=260))
+    pick = [states[k] for k in (100, 101, 102, 250)]
+    synth = load_synthesizer("sionna")(cfg)
+    replaced = {"gripper", "source_wall", "source_bottom", "double"}
+    labels: set[str] = set()
+    for state in pick:
+        x = synth.frame(state, np.random.default_rng(state.frame))
+        assert x.shape == cfg.frame_shape and x.dtype == np.complex64 and np.isfinite(x).all()
+        e = synth.last_echoes
+        assert np.isfinite(e.delay_s).all() and np.isfinite(e.amplitude).all()
+        np.testing.assert_allclose(np.linalg.norm(e.direction, axis=1), 1.0, atol=1e-5)
+        labels |= set(map(str, e.label))
+        analytic = AnalyticSynthesizer(cfg).echoes(state, np.random.default_rng(0))
+        expected = {str(lbl) for lbl in analytic.label} - replaced
+        assert expected <= set(map(str, e.label))
+    traced = [lbl[3:].split("+") for lbl in labels if lbl.startswith("rt:")]
+    assert any("source" in roles or "gripper" in roles for roles in traced), labels
+    assert not labels & replaced
+    # a traced path that touches the container or liquid must turn on the clutter too
+    for roles in traced:
+        assert not (set(roles) & {"target", "liquid"}) or set(roles) & {"source", "gripper"}, roles
+    assert len(synth.solve_times_s) == len(pick)

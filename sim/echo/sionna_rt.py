@@ -6,39 +6,56 @@ A radar on the axis of a small round container sees an edge-diffraction caustic:
 gets the on-axis liquid-surface echo wrong (Sionna's water echo came out ~16 dB too strong with edge
 diffraction on, ``../shared/docs/physics.md``). So this synthesizer
 
-- **ray-traces the clutter**: every path that touches the table, the source container or a gripper box,
-  including the double bounces radar -> source -> liquid -> radar (specular reflection and refraction
-  through the thin walls, up to ``max_depth`` interactions);
-- takes the **liquid surface, bottom, rim, wall/corner, stream and leakage terms from**
-  :class:`sim.echo.analytic.AnalyticSynthesizer` (image method / physical optics), and drops every
-  ray-traced path whose interactions all lie on the target container or the liquid (those are the GO
-  versions of the analytic terms).
+- **ray-traces the clutter**: the source container, the gripper boxes and the table (specular reflection,
+  refraction through the thin walls, wedge and free-edge diffraction, up to ``max_depth`` interactions),
+  including the double bounces radar -> source/gripper -> liquid -> radar. These replace the analytic
+  model's ``gripper``, ``source_wall``, ``source_bottom`` and ``double`` terms;
+- keeps **every other term of** :class:`sim.echo.analytic.AnalyticSynthesizer`: ``surface`` (image
+  method), ``surface_edge`` (physical-optics opening ring), ``surface_diffuse``, ``bottom``/``bottom_edge``,
+  ``table_below`` (through an empty container), ``rim``, ``table`` (the PO ring of the container's shadow
+  on the table, which GO cannot produce: a shadow boundary is no mesh edge) and ``stream`` (a mm-thin
+  column is no ray-optics object), plus the ADC's leakage. A ray-traced path that touches the target
+  container or the liquid without turning (reflecting/diffracting) on the source or the gripper is the
+  GO/UTD version of one of these terms and is dropped (also when it passes *through* a clutter wall:
+  the analytic surface term does not include that wall's transmission loss, a known simplification).
 
 The scene is built once from the first frame (meshes from :mod:`sim.meshes`, written as PLY and loaded as
-Sionna ``SceneObject`` s with radio materials from :mod:`sim.materials` at the band's centre frequency);
-later frames move the vertex buffers in place through the Mitsuba scene parameters (one ``update()`` per
-frame), with the object count constant (absent parts are parked far away), so the path solver does not
-recompile. The radar is a transmitter at the radar pose (plus ``tx_offset_m`` in the radar frame) and a
-receiver whose reference point is RX0, with a 4-element array along the radar x axis at the spacing of
-:func:`sim.echo.adc.beat_signal` (lambda/2 at the centre frequency), paths solved with
-``synthetic_array=True`` and ``los=False`` (co-located TX/RX).
+Sionna ``SceneObject`` s with radio materials from :mod:`sim.materials` at the band's centre frequency,
+``conductivity = eps'' eps0 omega``, each sheet a slab of the part's thickness); later frames move the
+vertex buffers in place through the Mitsuba scene parameters (one ``update()`` per frame, ~1.5 ms), with
+the object count constant (absent parts are parked far away), so the path solver does not recompile. The
+radar is a transmitter at the radar pose (plus ``tx_offset_m`` in the radar frame) and a receiver whose
+reference point is RX0, with a 4-element array along the radar x axis at the shared ADC model's spacing
+(:class:`sim.echo.adc.AdcSynthesis`, lambda/2 at the centre frequency), paths solved with
+``synthetic_array=True`` and ``los=False`` (co-located TX/RX). Isotropic, vertically polarized elements.
 
 Conversion of a Sionna path to an :class:`~sim.echo.base.Echoes` row:
 
-- ``delay_s`` = Sionna ``tau`` (absolute: ``normalize_delays=False``), TX -> ... -> RX0;
-- ``amplitude`` = Sionna's path coefficient ``a`` at RX0 for isotropic, vertically polarized antennas
-  (spreading, Fresnel/slab coefficients; same ``exp(+j w t)`` convention as :mod:`sim.materials`); the
-  ADC applies the element patterns from the arrival direction, so for paths that leave in another
-  direction (double bounces) the amplitude carries ``sqrt(G(u_departure) / G(u_arrival))``;
-- ``direction`` = the arrival direction (zenith/azimuth ``theta_r, phi_r``) rotated into the radar frame;
-- ``velocity_m_per_s`` = ``-f_D lambda / 2`` from Sionna's Doppler, with object velocities taken from the
-  displacement of each part's bounding-box centre between consecutive frames (translation only);
-- ``label`` = the roles touched, in order, joined by ``+`` (``gripper``, ``source``, ``source+liquid``,
-  ``table``, ...).
+- ``delay_s`` = Sionna's absolute path delay ``Paths.tau`` (never normalized), TX -> ... -> RX0;
+- ``amplitude`` = Sionna's path coefficient ``Paths.a`` of element 0 (= RX0, no synthetic-array phase):
+  spreading and Fresnel/slab coefficients, without the delay phase, in the ``exp(+j w t)`` convention of
+  :mod:`sim.materials` (a flat plate gives ``Gamma lambda / (4 pi 2R)`` to 1e-7, tested); the ADC applies
+  the element patterns from the arrival direction, so a path that leaves in another direction (double
+  bounces) carries ``sqrt(G(u_departure) / G(u_arrival))``;
+- ``direction`` = the arrival direction (``theta_r, phi_r``) rotated into the radar frame; Sionna's array
+  phases ``a_m / a_0 = exp(+j k m d u_x)`` are the ADC model's ``exp(-j 2 pi f m d u_x / c)`` in its
+  conjugate beat convention (tested);
+- ``velocity_m_per_s`` = ``-f_D lambda / 2`` from Sionna's Doppler, with object velocities from the
+  displacement of each part's bounding-box centre between consecutive frames (translation only; a jump in
+  the frame index gives 0);
+- ``label`` = ``rt:`` + the roles touched, in order, joined by ``+`` (``rt:gripper``, ``rt:source``,
+  ``rt:source+liquid``, ``rt:table``, ...).
+
+Cost (2-core CPU, shared): first solve of a new scene 0.1-1.8 s (JIT; kernels cached under ``~/.drjit``),
+later solves of the pouring scene ~35 ms specular-only, ~75-105 ms with diffraction (the default), which
+finds the gripper/source returns that pure specular reflection misses. ``python -m sim.echo.sionna_rt``
+measures it. With diffraction the set of paths found is not converged in the ray count: doubling
+``samples_per_src`` from 1e5 changed the traced clutter's total power by up to 3.8 dB on some frames.
 
 Dr.Jit's LLVM backend needs Debian's libLLVM 19: ``DRJIT_LIBLLVM_PATH`` is set to it before the first import
-(only when unset and the file exists). Sionna, Mitsuba and Dr.Jit are imported when a synthesizer is built,
-never when ``sim.echo`` is imported.
+(only when unset and the file exists), and the ``llvm_ad_mono_polarized`` variant is selected before
+``sionna.rt`` is imported. Sionna, Mitsuba and Dr.Jit are imported when a synthesizer is built, never when
+``sim.echo`` is imported.
 """
 
 from __future__ import annotations
@@ -61,11 +78,15 @@ from sim.state import SceneState
 LIBLLVM_PATH = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"
 #: The Mitsuba variant Sionna RT needs on the CPU.
 MITSUBA_VARIANT = "llvm_ad_mono_polarized"
-#: Roles whose GO paths are replaced by the analytic terms.
-ANALYTIC_ROLES = frozenset({"target", "liquid"})
-#: Analytic echo labels that replace the ray-traced container/liquid paths (everything else from the
-#: analytic model is clutter that the ray tracer computes instead).
-ANALYTIC_LABELS = frozenset({"surface", "bottom", "rim", "wall", "corner", "stream", "leakage"})
+#: Prefix of the ray-traced paths' labels (``rt:gripper``, ``rt:source+liquid``, ``rt:table``).
+TRACED_PREFIX = "rt:"
+#: Roles of the target container and its liquid (the analytic model's territory).
+CONTAINER_ROLES = frozenset({"target", "liquid"})
+#: Roles of the clutter the ray tracer owns.
+CLUTTER_ROLES = frozenset({"source", "gripper"})
+#: Analytic echo labels replaced by ray-traced paths; every other analytic term (surface, surface_edge,
+#: surface_diffuse, bottom, bottom_edge, table_below, rim, table, stream) is kept.
+REPLACED_ANALYTIC_LABELS = frozenset({"gripper", "source_wall", "source_bottom", "double"})
 
 
 def import_sionna() -> Any:
@@ -89,8 +110,9 @@ class SolverOptions:
     """Options of the Sionna path solver (``sionna.rt.PathSolver.__call__``).
 
     ``max_depth`` interactions per path; ``samples_per_src`` rays launched from the TX (candidates; every
-    path is then solved exactly by the image method, so the ray count only decides which small objects are
-    found); ``refraction`` through thin walls; ``seed`` of the ray launch.
+    path is then solved exactly by the image method, so the ray count only decides which paths are
+    found); ``refraction`` through thin walls; ``diffraction`` on wedges and ``edge_diffraction`` on free
+    edges (thin-sheet rims, plate edges); ``seed`` of the ray launch.
     """
 
     max_depth: int = 3
@@ -148,16 +170,23 @@ class SionnaSynthesizer:
 
     Args:
         config: the waveform.
-        max_depth, samples_per_src, max_num_paths_per_src, refraction, solver_seed: :class:`SolverOptions`.
+        max_depth, samples_per_src, max_num_paths_per_src, refraction, diffraction, edge_diffraction,
+            solver_seed: :class:`SolverOptions`.
         segments, num_gripper_slots, table_half_size_m, table_material: :class:`sim.meshes.MeshLayout`.
         tx_offset_m: TX position relative to RX0 in the radar frame [m] (3,), default co-located.
-        analytic: include the analytic surface/bottom/rim/wall/stream/leakage terms (``False``: ray-traced
-            paths only, for validating the ray tracer).
-        **options: passed on to :class:`sim.echo.analytic.AnalyticSynthesizer` (its ADC and scene options).
+        analytic: include the analytic container/stream terms (``False``: ray-traced paths only, for
+            validating the ray tracer).
+        **options: passed on to :class:`sim.echo.analytic.AnalyticSynthesizer` (its term options and the
+            ADC options of :class:`sim.echo.adc.AdcSynthesis`; its ``double_bounce`` is forced off); with
+            ``analytic=False`` to :class:`~sim.echo.adc.AdcSynthesis` only.
+
+    ``echoes(state, rng=None)`` -> Echoes; ``frame(state, rng)`` -> complex64 [chirps, rx, samples] ADC
+    counts; ``traced_echoes(state, include_container=False)`` -> the ray-traced paths alone.
 
     Attributes:
-        solve_times_s: wall time of every path solve [s] (the first includes the JIT compilation).
-        update_times_s: wall time of every vertex-buffer update [s].
+        solve_times_s: wall time of every path solve + conversion [s] (the first includes the JIT).
+        update_times_s: wall time of every vertex-buffer/velocity/device update [s].
+        last_paths: the last ``sionna.rt.Paths``; last_echoes: the last ``echoes()`` result.
     """
 
     def __init__(
@@ -197,12 +226,17 @@ class SionnaSynthesizer:
             raise ValueError(f"tx_offset_m must have 3 values, got shape {self.tx_offset_m.shape}")
         self.freq_hz = float(config.center_freq_hz)
         self.wavelength_m = float(config.wavelength_m)
-        self._options = dict(options)
-        self._analytic = None
+        self._analytic: Any = None
         if analytic:
             from sim.echo.analytic import AnalyticSynthesizer
 
-            self._analytic = AnalyticSynthesizer(config, **options)
+            # the ray tracer computes the double bounces; the analytic ones are dropped anyway
+            self._analytic = AnalyticSynthesizer(config, **{**options, "double_bounce": False})
+            self.adc = self._analytic.adc
+        else:
+            from sim.echo.adc import AdcSynthesis
+
+            self.adc = AdcSynthesis(config, **options)
         self.srt = import_sionna()
         self.solve_times_s: list[float] = []
         self.update_times_s: list[float] = []
@@ -214,15 +248,20 @@ class SionnaSynthesizer:
         self._prev: tuple[int, float] | None = None
         self._layout: Any = None
         self.last_paths: Any = None
+        self.last_echoes: Echoes | None = None
         self._tmp = tempfile.TemporaryDirectory(prefix="radareye-sionna-")
 
     # ---------------------------------------------------------------------------------------------------
     # Scene construction and update
     # ---------------------------------------------------------------------------------------------------
 
+    @staticmethod
+    def _material_name(name: str, thickness_m: float) -> str:
+        return f"rm-{name}-{thickness_m * 1e3:.3f}mm"  # Sionna strips a "mat-" prefix
+
     def _material(self, name: str, thickness_m: float) -> Any:
         """One Sionna RadioMaterial per (material, thickness) pair (names share the objects' namespace)."""
-        key = f"mat-{name}-{thickness_m * 1e3:.3f}mm"
+        key = self._material_name(name, thickness_m)
         existing = self._scene.radio_materials.get(key) if self._scene is not None else None
         if existing is not None:
             return existing
@@ -257,9 +296,11 @@ class SionnaSynthesizer:
         self._vp_keys = {p.name: o.mi_mesh.id() + ".vertex_positions" for p, o in zip(parts, objects, strict=True)}
         for o in objects:
             o.velocity = mi.Vector3f(0.0, 0.0, 0.0)
+        self._velocities: dict[str, np.ndarray] = {p.name: np.zeros(3) for p in parts}
+        self._prev_centres = {}
 
         lam = self.wavelength_m
-        d_m = lam / 2.0  # the ADC model's default spacing (sim.echo.adc.beat_signal)
+        d_m = self.adc.rx_spacing_m  # the shared ADC model's spacing (lambda/2 at the centre by default)
         n_rx = self.config.num_rx
         pattern = srt.antenna_pattern.antenna_pattern_registry.get("iso")(polarization="V")
         offsets = np.arange(n_rx) * d_m / lam  # in wavelengths, RX0 at the device position
@@ -300,7 +341,7 @@ class SionnaSynthesizer:
             dt = state.time_s - self._prev[1]
         for part in parts:
             obj = self._objects[part.name]
-            if obj.radio_material.name != self._material(part.material, part.thickness_m).name:
+            if obj.radio_material.name != self._material_name(part.material, part.thickness_m):
                 mat = self._material(part.material, part.thickness_m)
                 if self._scene.radio_materials.get(mat.name) is None:
                     self._scene.add(mat)
@@ -311,7 +352,9 @@ class SionnaSynthesizer:
             vel = np.zeros(3) if (dt is None or prev is None or part.parked) else (centre - prev) / dt
             if np.linalg.norm(vel) > 50.0:  # parked <-> placed jump, not motion
                 vel = np.zeros(3)
-            obj.velocity = mi.Vector3f(*map(float, vel))
+            if not np.array_equal(vel, self._velocities.get(part.name)):
+                obj.velocity = mi.Vector3f(*map(float, vel))
+                self._velocities[part.name] = vel
             self._prev_centres[part.name] = centre
         params.update()
         pos_rx, pos_tx, angles = self._device_placement(state)
@@ -354,8 +397,9 @@ class SionnaSynthesizer:
         a_re, a_im = (np.asarray(x.numpy()) for x in paths.a)
         tau = paths.tau.numpy()
         self.last_paths = paths
+        echoes = self._to_echoes(state, paths, a_re, a_im, tau, include_container)
         self.solve_times_s.append(time.perf_counter() - t0)
-        return self._to_echoes(state, paths, a_re, a_im, tau, include_container)
+        return echoes
 
     def _to_echoes(
         self, state: SceneState, paths: Any, a_re: np.ndarray, a_im: np.ndarray, tau: np.ndarray, keep_all: bool
@@ -379,19 +423,21 @@ class SionnaSynthesizer:
                 for obj, it in zip(objects[:, p], interactions[:, p], strict=True)
                 if it
             ]
-            labels.append("+".join(role for role, _ in hits))
-            # a path that only transmits through clutter but reflects/diffracts on the container or liquid is
-            # a (GO) container term: the analytic model owns it
-            turning = {role for role, it in hits if it != refraction}
-            if not keep_all and turning and turning <= ANALYTIC_ROLES:
+            labels.append(TRACED_PREFIX + "+".join(role for role, _ in hits))
+            # a path that touches the target container or the liquid without turning (reflecting or
+            # diffracting) on the source or the gripper is a GO/UTD version of an analytic container term
+            # (surface, bottom, rim, table through the bottom, also when seen through a clutter wall)
+            touches_container = any(role in CONTAINER_ROLES for role, _ in hits)
+            turns_on_clutter = any(role in CLUTTER_ROLES and it != refraction for role, it in hits)
+            if not keep_all and touches_container and not turns_on_clutter:
                 keep[p] = False
         world_arr = _unit(theta_r, phi_r)
         world_dep = _unit(theta_t, phi_t)
         r = np.asarray(state.radar.rotation, dtype=np.float64)
         u_arr = world_arr @ r  # world -> radar frame
         u_dep = world_dep @ r
-        if self._analytic_pattern() is not None:
-            pat = self._analytic_pattern()
+        pat = self.adc.antenna
+        if pat is not None:
             g_arr = pat.power_gain(u_arr)
             g_dep = pat.power_gain(u_dep)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -406,23 +452,21 @@ class SionnaSynthesizer:
             label=np.array([labels[i] for i in idx], dtype=object),
         )
 
-    def _analytic_pattern(self) -> Any:
-        """The element pattern the ADC applies (``antenna`` option, default the ISK pattern), or None."""
-        from sim.echo.adc import ISK_PATTERN
-
-        return self._options.get("antenna", ISK_PATTERN)
-
     # ---------------------------------------------------------------------------------------------------
     # Public API
     # ---------------------------------------------------------------------------------------------------
 
-    def echoes(self, state: SceneState) -> Echoes:
-        """All paths of ``state``: ray-traced clutter + the analytic container terms (module docstring)."""
+    def echoes(self, state: SceneState, rng: np.random.Generator | None = None) -> Echoes:
+        """All paths of ``state``: the analytic container terms + the ray-traced clutter (module docstring).
+
+        ``rng`` draws the analytic model's fading terms (default: seeded with ``state.frame``).
+        """
         traced = self.traced_echoes(state)
         if self._analytic is None:
+            self.last_echoes = traced
             return traced
-        analytic = self._analytic.echoes(state)
-        mask = np.array([str(lbl) in ANALYTIC_LABELS for lbl in analytic.label], dtype=bool)
+        analytic = self._analytic.echoes(state, rng)
+        mask = np.array([str(lbl) not in REPLACED_ANALYTIC_LABELS for lbl in analytic.label], dtype=bool)
         kept = Echoes(
             analytic.delay_s[mask],
             analytic.amplitude[mask],
@@ -430,13 +474,13 @@ class SionnaSynthesizer:
             analytic.velocity_m_per_s[mask],
             analytic.label[mask],
         )
-        return Echoes.concat([kept, traced])
+        self.last_echoes = Echoes.concat([kept, traced])
+        return self.last_echoes
 
     def frame(self, state: SceneState, rng: np.random.Generator) -> np.ndarray:
-        """The raw ADC frame of ``state``: complex64 [chirps, rx, samples] in ADC counts."""
-        from sim.echo.adc import adc_from_echoes
-
-        return adc_from_echoes(self.echoes(state), self.config, rng)
+        """The raw ADC frame of ``state``: complex64 [chirps, rx, samples] in ADC counts (fading and noise
+        from ``rng``), through the same :class:`sim.echo.adc.AdcSynthesis` as the analytic synthesizer."""
+        return self.adc(self.echoes(state, rng), rng)
 
 
 def _unit(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
@@ -446,3 +490,59 @@ def _unit(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["SionnaSynthesizer", "SolverOptions", "import_sionna", "euler_zyx", "radio_material_parameters"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Time the synthesizer on a scenario: ``python -m sim.echo.sionna_rt --scenario pour-basic-v1``.
+
+    Prints the first solve (JIT compilation included) and the median / 90th percentile of the later ones,
+    the vertex-update time and the labels of the traced paths. Measurements, not assertions.
+    """
+    import argparse
+    from collections import Counter
+
+    from radareye.config import default_config
+    from sim.scene import PourScene
+
+    ap = argparse.ArgumentParser(prog="python -m sim.echo.sionna_rt", description=main.__doc__)
+    ap.add_argument("--scenario", default="pour-basic-v1")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--frames", type=int, default=400, help="scene frames to generate")
+    ap.add_argument("--stride", type=int, default=10, help="synthesize every N-th frame")
+    ap.add_argument("--samples-per-src", type=int, default=100_000)
+    ap.add_argument("--max-depth", type=int, default=3)
+    ap.add_argument("--no-diffraction", action="store_true")
+    ap.add_argument("--traced-only", action="store_true", help="skip the analytic terms")
+    args = ap.parse_args(argv)
+    cfg = default_config()
+    states = list(PourScene(args.scenario, seed=args.seed).states(n_frames=args.frames))[:: args.stride]
+    synth = SionnaSynthesizer(
+        cfg,
+        samples_per_src=args.samples_per_src,
+        max_depth=args.max_depth,
+        diffraction=not args.no_diffraction,
+        edge_diffraction=not args.no_diffraction,
+        analytic=not args.traced_only,
+    )
+    labels: Counter[str] = Counter()
+    rng = np.random.default_rng(args.seed)
+    frame_s = []
+    for state in states:
+        t0 = time.perf_counter()
+        synth.frame(state, rng)
+        frame_s.append(time.perf_counter() - t0)
+        labels.update(str(lbl) for lbl in synth.last_echoes.label)
+    solve = np.array(synth.solve_times_s)
+    upd = np.array(synth.update_times_s)
+    print(f"{len(states)} frames of {args.scenario} (every {args.stride}th), depth {args.max_depth}, "
+          f"{args.samples_per_src} rays, diffraction {'off' if args.no_diffraction else 'on'}")  # fmt: skip
+    print(f"first solve (JIT): {solve[0]:.3f} s; later solves: median {1e3 * np.median(solve[1:]):.1f} ms, "
+          f"p90 {1e3 * np.percentile(solve[1:], 90):.1f} ms")  # fmt: skip
+    print(f"vertex/velocity update: median {1e3 * np.median(upd[1:]):.2f} ms; whole frame() median "
+          f"{1e3 * np.median(frame_s[1:]):.1f} ms")  # fmt: skip
+    print("paths by label:", dict(labels.most_common()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
