@@ -15,6 +15,7 @@ Every problem (unknown id, TOML syntax, missing or unknown key, wrong type, valu
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -451,7 +452,10 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | None 
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        line = getattr(exc, "lineno", 0) or 0
+        line = getattr(exc, "lineno", 0) or 0  # Python >= 3.14; older ones only say it in the message
+        found = re.search(r"at line (\d+)", str(exc))
+        if not line and found:
+            line = int(found.group(1))
         raise ScenarioError(path, "", f"TOML syntax: {exc}", line_no=line) from None
     if overrides:
         raw = apply_overrides(raw, overrides, str(path))
