@@ -109,3 +109,42 @@ def test_importing_the_sionna_module_loads_no_simulator() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rx(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_euler_angles_rebuild_the_rotation(seed: int) -> None:
+    """Sionna's orientation (alpha, beta, gamma) means Rz(alpha) Ry(beta) Rx(gamma) (rotation_matrix in
+    sionna.rt.utils); composing the three elementary rotations must give the device rotation back."""
+    from sim.echo.sionna_rt import device_rotation, euler_zyx
+
+    rng = np.random.default_rng(seed)
+    q = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    q *= np.sign(np.linalg.det(q))
+    for r in (q, device_rotation(R_DOWN), device_rotation(rot_y(0.3) @ R_DOWN)):
+        a, b, g = euler_zyx(r)
+        np.testing.assert_allclose(_rz(a) @ rot_y(b) @ _rx(g), r, atol=1e-12)
+    # the device looks along the radar boresight with its array axis (y) along the radar x axis
+    d = device_rotation(R_DOWN)
+    np.testing.assert_allclose(d[:, 0], [0.0, 0.0, -1.0])
+    np.testing.assert_allclose(d[:, 1], [1.0, 0.0, 0.0])
+
+
+def test_radio_material_parameters_of_water_match_physics_md() -> None:
+    """physics.md: water at ~62 GHz in Sionna is relative_permittivity 10.6, conductivity ~66 S/m."""
+    from sim.echo.sionna_rt import radio_material_parameters
+
+    eps_r, sigma = radio_material_parameters("water", 61.8e9)
+    assert eps_r == pytest.approx(10.6, abs=0.15)
+    assert sigma == pytest.approx(66.0, rel=0.03)
+    eps_r, sigma = radio_material_parameters("aluminium", 61.8e9)
+    assert eps_r == 1.0 and sigma == pytest.approx(3.77e7, rel=1e-9)

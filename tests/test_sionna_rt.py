@@ -6,6 +6,8 @@ One synthesizer is shared per option set so the JIT compilation (~1-2 s) is paid
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -107,20 +109,32 @@ def test_wood_table_reflection_follows_its_fresnel_coefficient(cfg) -> None:
     assert e.amplitude[k] == pytest.approx(expected, rel=1e-4)  # measured: 1e-6 relative (complex)
 
 
-def test_tilted_plate_off_axis_direction_range_and_array_phase(cfg, traced_metal_table) -> None:
+def tilted_radar() -> np.ndarray:
+    """R_DOWN turned 20 deg about world y and 10 deg about world x (no gimbal lock in Sionna's angles)."""
+    c, s = np.cos(np.radians(20)), np.sin(np.radians(20))
+    ry = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    c, s = np.cos(np.radians(10)), np.sin(np.radians(10))
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return rx @ ry @ R_DOWN
+
+
+@pytest.mark.parametrize("radar_rotation", [R_DOWN, tilted_radar()], ids=["down", "tilted"])
+def test_tilted_plate_off_axis_direction_range_and_array_phase(cfg, traced_metal_table, radar_rotation) -> None:
     radar = np.array([0.0, 0.0, 0.5])
     centre = np.array([0.12, 0.03, 0.2])
     n = (radar - centre) / np.linalg.norm(radar - centre)  # the plate faces the radar
     half = np.array([0.06, 0.06, 0.005])
     plate = Box("plate", Pose(centre, basis_with_z(n)), half, "aluminium")
-    e = traced_metal_table.traced_echoes(make_state(boxes=(plate,)))
+    state = make_state(boxes=(plate,))
+    state = dataclasses.replace(state, radar=Pose(state.radar.position_m, radar_rotation))
+    e = traced_metal_table.traced_echoes(state)
     k = shortest(e, "gripper")
     expected_range_m = np.linalg.norm(radar - centre) - half[2]
     assert e.delay_s[k] * C_M_PER_S / 2 == pytest.approx(expected_range_m, abs=1e-6)
     amp = image_method_amplitude(cfg, "aluminium", expected_range_m)
     assert abs(e.amplitude[k]) == pytest.approx(abs(amp), rel=1e-3)
     u_world = -n
-    np.testing.assert_allclose(e.direction[k], u_world @ R_DOWN, atol=1e-5)  # into the radar frame
+    np.testing.assert_allclose(e.direction[k], u_world @ radar_rotation, atol=1e-5)  # into the radar frame
     # Sionna's synthetic array: a_m / a_0 = exp(+j 2 pi m d u_x / lambda) with d = lambda / 2
     a = traced_metal_table.last_paths.a
     a = (np.asarray(a[0].numpy()) + 1j * np.asarray(a[1].numpy()))[0, :, 0, 0, :]
