@@ -81,7 +81,8 @@ class PourPlan:
 
     ``kind`` is ``"pour"`` or ``"static"``. For a pour: wait ``start_s``, bring the upright source over the
     target in ``approach_s``, tilt to ``max_tilt_deg`` in ``tilt_s`` (``tilt_profile`` linear: constant
-    rate; smooth: cosine ramp), hold for ``hold_s``, tilt back in ``return_s`` and retreat in ``retreat_s``.
+    rate; smooth: cosine ramp), hold for ``hold_s``, tilt back in ``return_s`` (always a cosine ramp) and
+    retreat in ``retreat_s``.
     ``lip_offset_m`` is the horizontal distance of the pouring lip from the target axis (towards the arm),
     ``lip_clearance_m`` the least height of the lip above the target rim, ``body_clearance_m`` the least
     height of the source and gripper above the rim wherever they are over the target. For a static capture
@@ -127,9 +128,9 @@ class PourPlan:
         if self.kind != "pour":
             return 0.0
 
-        def ramp(u: float) -> float:
+        def ramp(u: float, smooth: bool = False) -> float:
             u = min(max(u, 0.0), 1.0)
-            return u if self.tilt_profile == "linear" else 0.5 - 0.5 * math.cos(math.pi * u)
+            return 0.5 - 0.5 * math.cos(math.pi * u) if smooth or self.tilt_profile == "smooth" else u
 
         if t_s < self.tilt_start_s:
             return 0.0
@@ -138,7 +139,7 @@ class PourPlan:
         if t_s < self.return_start_s:
             return self.max_tilt_deg
         if t_s < self.retreat_start_s:
-            return self.max_tilt_deg * (1.0 - ramp((t_s - self.return_start_s) / self.return_s))
+            return self.max_tilt_deg * (1.0 - ramp((t_s - self.return_start_s) / self.return_s, smooth=True))
         return 0.0
 
 

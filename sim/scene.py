@@ -41,6 +41,7 @@ ARM_JOINTS = (
     "wrist_roll",
 )
 GRIPPER_GEOMS = ("palm", "finger_left_geom", "finger_right_geom")
+KEEP_OUT_SLOPE = 2.0  # allowed drop [m] per metre outside the target's footprint (planning only)
 PALM_TO_CUP_M = 0.06  # from the hand frame to the palm's cup-side face along the approach axis
 TABLE_MATERIAL = "wood"
 GRIPPER_MATERIAL = "aluminium"
@@ -210,11 +211,11 @@ class PourScene:
         need = np.empty(len(tilts_rad))
         for i, th in enumerate(tilts_rad):
             rel = pts @ _rot_y(float(th)).T
-            over = np.hypot(lip_x + rel[:, 0] - self.layout.target_xy_m[0], rel[:, 1]) < reach
-            z = self.rim_z_m + plan.lip_clearance_m
-            if np.any(over):
-                z = max(z, float(np.max(self.rim_z_m + plan.body_clearance_m - rel[over, 2])))
-            need[i] = z
+            outside = np.maximum(np.hypot(lip_x + rel[:, 0] - self.layout.target_xy_m[0], rel[:, 1]) - reach, 0.0)
+            # keep-out: over the opening at least body_clearance above the rim; outside it the allowed height
+            # falls off with a slope KEEP_OUT_SLOPE per metre of horizontal distance (continuous in the tilt)
+            floor = self.rim_z_m + plan.body_clearance_m - KEEP_OUT_SLOPE * outside
+            need[i] = max(self.rim_z_m + plan.lip_clearance_m, float(np.max(floor - rel[:, 2])))
         return need
 
     def _plan(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
