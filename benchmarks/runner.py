@@ -81,6 +81,10 @@ TRIAL_ARRAYS = {
 }
 
 
+#: echo labels (prefixes) of the interferers that ``trial:interferer_gain_db`` scales.
+INTERFERER_LABELS = ("gripper", "source", "stream", "double")
+
+
 class BenchError(RadarEyeError):
     """A benchmark run that cannot start or a results folder that cannot be read: names what and where."""
 
@@ -185,8 +189,9 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
 
     beamformer = None
     if spec.save_spectra:
-        beamformer = _spectrum_maker(cfg, geometry, pipelines)
+        beamformer = _spectrum_maker(cfg, geometry, pipelines, names)
 
+    make_adc = _frame_maker(synth, spec.overrides_for("trial").get("interferer_gain_db"))
     scene = PourScene(scenario, seed=spec.seed)
     rng = np.random.default_rng([spec.seed, 1])
     time_s: list[float] = []
@@ -197,7 +202,7 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     for i, state in enumerate(scene.states(frame_period_s=cfg.frame_period_s, n_frames=n_frames)):
         if n_frames is not None and i >= n_frames:
             break
-        adc = synth.frame(state, rng)
+        adc = make_adc(state, rng)
         frame = RadarFrame(index=i, time_s=float(state.time_s), adc=adc)
         time_s.append(float(state.time_s))
         truth.append((float(state.truth.level_cm), float(state.truth.volume_ml), bool(state.truth.pouring)))
@@ -219,8 +224,7 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
             est["conf"][k].append(e_conf)
             est["lat"][k].append(lat)
         if beamformer is not None:
-            sp = beamformer(frame)
-            spectra.append(np.asarray(sp.power, dtype=np.float32))
+            spectra.append(beamformer(frame))
             profiles.append(spectra[-1].max(axis=0))
     n = len(time_s)
     if n == 0:
@@ -256,22 +260,49 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     return data
 
 
-def _spectrum_maker(cfg: Any, geometry: Any, pipelines: list[Any]) -> Callable[[Any], Any]:
-    """A beamformer on the pipelines' grid (a separate instance: the trackers' timed path is untouched)."""
+def _frame_maker(synth: Any, interferer_gain_db: float | None) -> Callable[[Any, np.random.Generator], np.ndarray]:
+    """``synth.frame``, or with the interferers' echoes scaled by ``interferer_gain_db`` (same random draws:
+    the synthesizer's own ``echoes(state, rng)`` then its ADC stage ``synth.adc(echoes, rng)``)."""
+    if interferer_gain_db is None:
+        return synth.frame
+    if not (hasattr(synth, "echoes") and hasattr(synth, "adc")):
+        raise BenchError(f"{type(synth).__name__} has no echoes()/adc stages: trial:interferer_gain_db needs both")
+    gain = 10.0 ** (float(interferer_gain_db) / 20.0)
+
+    def make(state: Any, rng: np.random.Generator) -> np.ndarray:
+        from sim.echo.base import Echoes
+
+        e = synth.echoes(state, rng)
+        labels = np.asarray(e.label).astype(str)
+        hit = np.zeros(labels.shape[0], dtype=bool)
+        for prefix in INTERFERER_LABELS:
+            hit |= np.char.startswith(labels, prefix)
+        amp = np.where(hit, e.amplitude * gain, e.amplitude)
+        return synth.adc(Echoes(e.delay_s, amp, e.direction, e.velocity_m_per_s, e.label), rng)
+
+    return make
+
+
+def _spectrum_maker(cfg: Any, geometry: Any, pipelines: list[Any], names: list[str]) -> Callable[[Any], Any]:
+    """Per frame, the spectrum the trackers saw: the ``last_spectrum`` of the physics pipeline (else the first
+    built one), taken after it processed the frame; a separate beamformer on the same grid when the pipeline
+    keeps none (a frame it skipped gives an all-zero spectrum)."""
     from radareye.dsp.beamform import Beamformer, default_grid
 
-    grid = None
-    for p in pipelines:
-        g = getattr(p, "grid", None) if p is not None else None
-        if g is not None:
-            grid = g
-            break
-    if grid is None:
-        grid = default_grid(cfg, geometry)
-    bf = Beamformer(cfg, grid)
+    order = ([names.index("physics")] if "physics" in names else []) + list(range(len(names)))
+    source = next((pipelines[k] for k in order if pipelines[k] is not None), None)
+    grid = getattr(source, "grid", None) or default_grid(cfg, geometry)
+    if source is not None and hasattr(source, "last_spectrum"):
 
-    def make(frame: Any) -> Any:
-        return bf.process(frame)
+        def make(frame: Any) -> np.ndarray:
+            sp = source.last_spectrum
+            return np.zeros(grid.shape, np.float32) if sp is None else np.asarray(sp.power, dtype=np.float32)
+
+    else:
+        bf = Beamformer(cfg, grid)
+
+        def make(frame: Any) -> np.ndarray:
+            return np.asarray(bf.process(frame).power, dtype=np.float32)
 
     make.grid = grid  # type: ignore[attr-defined]
     return make
@@ -375,8 +406,16 @@ class InlineExecutor(Executor):
         return "inline"
 
 
+#: environment of the local worker processes: one BLAS / OpenMP thread each, so that two workers on two
+#: cores do not oversubscribe them (measured here: a 4 x 256 x 64 beamforming matmul went from ~0.2 ms to
+#: ~15 ms per frame with the default thread pools of two processes competing) and the per-update
+#: latencies are single-core numbers, like the latency benchmark's.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 class LocalExecutor(Executor):
-    """A ``concurrent.futures`` process pool (spawned workers, so no state leaks between runs)."""
+    """A ``concurrent.futures`` process pool (spawned workers, so no state leaks between runs), each worker
+    started with :data:`WORKER_ENV`."""
 
     def __init__(self, workers: int = 2) -> None:
         if workers < 1:
@@ -387,15 +426,25 @@ class LocalExecutor(Executor):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        with ProcessPoolExecutor(
-            max_workers=min(self.workers, max(1, len(items))), mp_context=mp.get_context("spawn")
-        ) as pool:
+        saved = {k: os.environ.get(k) for k in WORKER_ENV}
+        os.environ.update(WORKER_ENV)  # inherited by the spawned workers before they import numpy
+        try:
+            yield from self._run(fn, items, ProcessPoolExecutor, as_completed, mp)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+    def _run(self, fn: Callable, items: Sequence[TrialSpec], pool_cls: Any, as_completed: Any, mp: Any) -> Iterator:
+        with pool_cls(max_workers=min(self.workers, max(1, len(items))), mp_context=mp.get_context("spawn")) as pool:
             futures = {pool.submit(fn, it): it for it in items}
             for fut in as_completed(futures):
                 yield _result_or_failure(fut, futures[fut])
 
     def describe(self) -> str:
-        return f"local:{self.workers}"
+        return f"local:{self.workers} (1 BLAS thread per worker)"
 
 
 class DaskExecutor(Executor):

@@ -34,7 +34,10 @@ Override keys are ``TARGET:KEY``; TARGET is one of :data:`OVERRIDE_TARGETS` (``s
 ``overrides`` of ``sim.scenario.load_scenario``, ``synth`` -> keyword arguments of the synthesizer,
 ``pipeline`` -> keyword arguments of the pipeline, ``tracker`` -> keyword arguments of every tracker,
 ``geometry`` -> fields of the :class:`radareye.dsp.types.MountGeometry` given to the pipeline, ``trial`` ->
-``duration_s`` / ``n_frames``). A bad file raises :class:`SuiteError` naming the file and the key.
+``duration_s`` / ``n_frames`` / ``interferer_gain_db``: the amplitude of every interfering echo (labels in
+``benchmarks.runner.INTERFERER_LABELS``: gripper, source container, stream, double bounces) scaled by this
+gain before ADC synthesis, the surface, bottom, rim and table untouched). A bad file raises
+:class:`SuiteError` naming the file and the key.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from radareye.errors import RadarEyeError
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
 ROLES = ("static-fill", "pour", "sweep")
 OVERRIDE_TARGETS = ("scenario", "synth", "pipeline", "tracker", "geometry", "trial")
-TRIAL_KEYS = ("duration_s", "n_frames")
+TRIAL_KEYS = ("duration_s", "n_frames", "interferer_gain_db")
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 _SUITE_KEYS = {
     "name",

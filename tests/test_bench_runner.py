@@ -199,8 +199,8 @@ def test_run_trial_failure_is_recorded_not_raised() -> None:
 
 
 def test_executor_strings() -> None:
-    assert make_executor("local").describe() == "local:2"
-    assert make_executor("local:3").describe() == "local:3"
+    assert make_executor("local").describe().startswith("local:2 ")
+    assert make_executor("local:3").describe().startswith("local:3 ")
     assert make_executor("dask://10.0.0.1:8786").describe() == "dask:tcp://10.0.0.1:8786"
     for bad in ("dask://nohost", "local:x", "ray://a:1", "local:0"):
         with pytest.raises(BenchError):
