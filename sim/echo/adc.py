@@ -147,11 +147,157 @@ def leakage_echo(leakage_db: float = DEFAULT_LEAKAGE_DB, leakage_range_m: float 
     )
 
 
-def beat_signal(
-    echoes: Echoes,
-    cfg: RadarConfig,
-    rx_spacing_m: float | None = None,
-) -> np.ndarray:
+def gaussian_float32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal float32 samples by the Box-Muller transform of float32 uniforms (twice as fast as
+    ``rng.standard_normal`` here; exact Gaussian up to the 24-bit uniform's resolution, tails cut at 5.8 sigma).
+    """
+    n = int(np.prod(shape))
+    half = (n + 1) // 2
+    u = rng.random((2, half), dtype=np.float32)
+    r = np.sqrt(np.float32(-2.0) * np.log1p(-u[0]))  # 1 - u in (0, 1]: no log(0)
+    a = u[1] * np.float32(2.0 * np.pi)
+    out = np.empty((2, half), dtype=np.float32)
+    np.multiply(r, np.cos(a), out=out[0])
+    np.multiply(r, np.sin(a), out=out[1])
+    return out.reshape(-1)[:n].reshape(shape)
+
+
+def _cis(cycles: np.ndarray) -> np.ndarray:
+    """exp(j 2 pi cycles) as complex64: the integer part is removed in float64, the rest in float32."""
+    x = (cycles - np.rint(cycles)).astype(np.float32)
+    x *= np.float32(2.0 * np.pi)
+    out = np.empty(x.shape, dtype=np.complex64)
+    out.real = np.cos(x)
+    out.imag = np.sin(x)
+    return out
+
+
+class AdcSynthesis:
+    """Echoes -> ADC frames for one waveform and one set of receiver settings (precomputed once).
+
+    ``AdcSynthesis(cfg, **settings)(echoes, rng)`` equals ``adc_from_echoes(echoes, cfg, rng, **settings)``;
+    synthesizers keep one instance to avoid re-deriving the waveform every frame. Settings are those of
+    :func:`adc_from_echoes`.
+    """
+
+    def __init__(
+        self,
+        cfg: RadarConfig,
+        noise_figure_db: float = DEFAULT_NOISE_FIGURE_DB,
+        tx_power_dbm: float = DEFAULT_TX_POWER_DBM,
+        rx_gain_db: float | None = None,
+        adc_full_scale_dbm: float = DEFAULT_ADC_FULL_SCALE_DBM,
+        leakage: bool = True,
+        leakage_db: float = DEFAULT_LEAKAGE_DB,
+        leakage_range_m: float = DEFAULT_LEAKAGE_RANGE_M,
+        antenna: AntennaPattern | None = ISK_PATTERN,
+        hpf: bool = True,
+        rx_spacing_m: float | None = None,
+        quantize: bool = True,
+    ) -> None:
+        self.config = cfg
+        p = cfg.profile
+        self.shape = cfg.frame_shape
+        n = p.num_adc_samples
+        self.freqs_hz = np.asarray(cfg.freqs_hz, dtype=np.float64)
+        self.t_k_s = p.adc_start_time_s + np.arange(n) / p.sample_rate_hz
+        self.slope_hz_per_s = p.slope_hz_per_s
+        self.chirp_period_s = cfg.chirp_period_s
+        self.rx_spacing_m = cfg.wavelength_m / 2.0 if rx_spacing_m is None else float(rx_spacing_m)
+        self.antenna = antenna
+        self.hpf = hpf
+        self.quantize = quantize
+        self.leakage = leakage_echo(leakage_db, leakage_range_m) if leakage else None
+        self.counts_per_sqrt_w = counts_per_sqrt_watt(cfg, rx_gain_db, adc_full_scale_dbm)
+        self.tx_voltage = math.sqrt(10.0 ** ((tx_power_dbm - 30.0) / 10.0))
+        self.noise_sigma_counts = self.counts_per_sqrt_w * math.sqrt(noise_power_w(cfg, noise_figure_db) / 2.0)
+        self.fk_tk = self.freqs_hz * self.t_k_s
+        # leakage is a coupling, not a radiated path: no antenna pattern; computed once
+        self._leakage_signal = (
+            self._signal_of(self.leakage, np.asarray(self.leakage.amplitude)) if self.leakage is not None else None
+        )
+
+    def beat(self, echoes: Echoes) -> np.ndarray:
+        """Noise-free beat signal of the paths as given: sum_p a_p exp(j 2 pi phase_pcmk) -> complex64
+        [chirps, rx, samples] (no pattern, HPF, TX power or scaling).
+
+        Paths with zero velocity are the same in every chirp and are summed once over RX and broadcast.
+        """
+        if len(echoes) == 0:
+            return np.zeros(self.shape, dtype=np.complex64)
+        v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)
+        moving = v != 0.0
+        if moving.all() or not moving.any():
+            return self._beat(echoes.delay_s, echoes.amplitude, echoes.direction[:, 0], v, bool(moving.any()))
+        st = ~moving
+        out = self._beat(echoes.delay_s[moving], echoes.amplitude[moving], echoes.direction[moving, 0], v[moving], True)
+        out += self._beat(echoes.delay_s[st], echoes.amplitude[st], echoes.direction[st, 0], v[st], False)
+        return out
+
+    def _beat(self, delay_s, amplitude, ux, v, moving: bool) -> np.ndarray:
+        n_chirps, n_rx, n = self.shape
+        fk = self.freqs_hz
+        tau = np.asarray(delay_s, dtype=np.float64)[:, None]  # [P, 1]
+        amp = np.asarray(amplitude).astype(np.complex64)[:, None]
+        # chirp 0, RX0: the residual video phase and (moving paths) the motion within the chirp
+        cyc = fk * tau - (0.5 * self.slope_hz_per_s) * tau**2
+        if moving:
+            cyc += (2.0 / C_M_PER_S) * v[:, None] * self.fk_tk
+        base = _cis(cyc)
+        base *= amp  # [P, K]
+        step_m = _cis(fk * (-(self.rx_spacing_m / C_M_PER_S) * np.asarray(ux)[:, None]))  # [P, K]
+        right = np.empty((n_rx,) + base.shape, dtype=np.complex64)  # [M, P, K]
+        right[0] = base
+        for m in range(1, n_rx):
+            np.multiply(right[m - 1], step_m, out=right[m])
+        if not moving:
+            return np.broadcast_to(right.sum(axis=1), self.shape).copy()
+        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[:, None]))  # [P, K]
+        left = np.empty((n_chirps, 1) + base.shape, dtype=np.complex64)  # [C, 1, P, K]
+        left[0, 0] = 1.0
+        for c in range(1, n_chirps):
+            np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
+        return np.multiply(left, right[None]).sum(axis=2)  # [C, M, K]
+
+    def signal(self, echoes: Echoes) -> np.ndarray:
+        """Noise-free, unquantized signal of ``echoes`` in ADC counts (patterns, HPF, TX power and scaling
+        applied; leakage not included): complex64 [chirps, rx, samples]. Signals add, so a synthesizer
+        may compute the part of a scene that does not change once and pass it to ``__call__``."""
+        if len(echoes) == 0:
+            return np.zeros(self.shape, dtype=np.complex64)
+        amp = np.asarray(echoes.amplitude, dtype=np.complex128)
+        if self.antenna is not None:
+            amp = amp * self.antenna.power_gain(echoes.direction)  # sqrt(G_tx G_rx) = G, identical elements
+        return self._signal_of(echoes, amp)
+
+    def _signal_of(self, echoes: Echoes, amp: np.ndarray) -> np.ndarray:
+        if self.hpf:
+            amp = amp * hpf_response(self.slope_hz_per_s * np.asarray(echoes.delay_s), self.config)
+        amp = amp * (self.tx_voltage * self.counts_per_sqrt_w)
+        return self.beat(Echoes(echoes.delay_s, amp, echoes.direction, echoes.velocity_m_per_s, echoes.label))
+
+    def __call__(
+        self, echoes: Echoes, rng: np.random.Generator | None = None, static_signal: np.ndarray | None = None
+    ) -> np.ndarray:
+        """One ADC frame: complex64 [chirps, rx, samples] in counts (see :func:`adc_from_echoes`).
+
+        ``static_signal`` (from :meth:`signal`) is added before noise and quantization.
+        """
+        x = self.signal(echoes)
+        if self._leakage_signal is not None:
+            x += self._leakage_signal
+        if static_signal is not None:
+            x += static_signal
+        xf = x.view(np.float32)  # [C, M, 2K]: I, Q interleaved
+        if rng is not None:
+            xf += gaussian_float32(rng, xf.shape) * np.float32(self.noise_sigma_counts)
+        if self.quantize:
+            np.rint(xf, out=xf)
+            np.clip(xf, -INT16_MAX - 1, INT16_MAX, out=xf)
+        return x
+
+
+def beat_signal(echoes: Echoes, cfg: RadarConfig, rx_spacing_m: float | None = None) -> np.ndarray:
     """Noise-free beat signal, unit TX power, no antenna pattern/HPF/scaling: sum_p a_p exp(j phase_pcmk).
 
     Args:
@@ -160,39 +306,13 @@ def beat_signal(
         rx_spacing_m: RX element spacing [m] (default lambda/2 at the centre of the sampled band).
 
     Returns:
-        complex128 [chirps, rx, samples].
+        complex64 [chirps, rx, samples].
 
     Vectorized by factoring the phase: ``exp(j 2 pi f_k tau_pcm) = B_pk U_pk^c R_pk^m`` with the per-chirp
-    and per-RX steps raised to integer powers by repeated multiplication, then one batched matrix product
-    over paths per sample (cost ~P*K*(C+M) complex products + a [K, C, P] x [K, P, M] matmul).
+    and per-RX steps raised to integer powers by repeated multiplication, then one broadcast product summed
+    over paths (~C*M*P*K complex64 products; phases reduced modulo one cycle in float64 before float32).
     """
-    n_chirps, n_rx, n = cfg.frame_shape
-    if len(echoes) == 0:
-        return np.zeros((n_chirps, n_rx, n), dtype=np.complex128)
-    d = cfg.wavelength_m / 2.0 if rx_spacing_m is None else rx_spacing_m
-    fk = cfg.freqs_hz  # [K]
-    p = cfg.profile
-    tk = p.adc_start_time_s + np.arange(n) / p.sample_rate_hz  # [K] time from the ramp start
-    tau = np.asarray(echoes.delay_s, dtype=np.float64)[:, None]  # [P, 1]
-    v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)[:, None]
-    ux = np.asarray(echoes.direction, dtype=np.float64)[:, 0:1]
-    amp = np.asarray(echoes.amplitude, dtype=np.complex128)[:, None]
-    # base phase of chirp 0, RX0 (cycles), including the motion within the chirp and the residual video phase
-    cyc = fk * (tau + 2.0 * v * tk / C_M_PER_S) - 0.5 * p.slope_hz_per_s * tau**2
-    base = amp * np.exp(2j * np.pi * np.mod(cyc, 1.0))  # [P, K]
-    step_c = np.exp(2j * np.pi * np.mod(fk * (2.0 * v * cfg.chirp_period_s / C_M_PER_S), 1.0))  # [P, K]
-    step_m = np.exp(-2j * np.pi * np.mod(fk * (d * ux / C_M_PER_S), 1.0))  # [P, K]
-    left = np.empty((n_chirps,) + base.shape, dtype=np.complex128)  # [C, P, K]
-    left[0] = base
-    for c in range(1, n_chirps):
-        left[c] = left[c - 1] * step_c
-    right = np.empty((n_rx,) + base.shape, dtype=np.complex128)  # [M, P, K]
-    right[0] = 1.0
-    for m in range(1, n_rx):
-        right[m] = right[m - 1] * step_m
-    # out[c, m, k] = sum_p left[c, p, k] * right[m, p, k]
-    out = np.matmul(left.transpose(2, 0, 1), right.transpose(2, 1, 0))  # [K, C, M]
-    return out.transpose(1, 2, 0)
+    return AdcSynthesis(cfg, rx_spacing_m=rx_spacing_m).beat(echoes)
 
 
 def adc_from_echoes(
@@ -232,28 +352,18 @@ def adc_from_echoes(
     Returns:
         complex64 [chirps, rx, samples] in ADC counts (I + jQ).
     """
-    if leakage:
-        echoes = Echoes.concat([echoes, leakage_echo(leakage_db, leakage_range_m)])
-    amp = np.asarray(echoes.amplitude, dtype=np.complex128)
-    if antenna is not None and len(echoes):
-        gain = antenna.power_gain(echoes.direction)  # TX and RX elements identical
-        if leakage:  # leakage is a coupling, not a radiated path
-            gain[-1] = 1.0
-        amp = amp * gain  # sqrt(G_tx G_rx) = G for identical elements
-    if hpf and len(echoes):
-        amp = amp * hpf_response(cfg.slope_hz_per_s * np.asarray(echoes.delay_s), cfg)
-    scale = counts_per_sqrt_watt(cfg, rx_gain_db, adc_full_scale_dbm)
-    v_tx = math.sqrt(10.0 ** ((tx_power_dbm - 30.0) / 10.0))
-    scaled = Echoes(echoes.delay_s, amp * (v_tx * scale), echoes.direction, echoes.velocity_m_per_s, echoes.label)
-    x = beat_signal(scaled, cfg, rx_spacing_m)
-    if rng is not None:
-        sigma = scale * math.sqrt(noise_power_w(cfg, noise_figure_db) / 2.0)
-        x = x + sigma * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
-    if quantize:
-        re = np.clip(np.rint(x.real), -INT16_MAX - 1, INT16_MAX)
-        im = np.clip(np.rint(x.imag), -INT16_MAX - 1, INT16_MAX)
-        out = np.empty(x.shape, dtype=np.complex64)
-        out.real = re
-        out.imag = im
-        return out
-    return x.astype(np.complex64)
+    synth = AdcSynthesis(
+        cfg,
+        noise_figure_db=noise_figure_db,
+        tx_power_dbm=tx_power_dbm,
+        rx_gain_db=rx_gain_db,
+        adc_full_scale_dbm=adc_full_scale_dbm,
+        leakage=leakage,
+        leakage_db=leakage_db,
+        leakage_range_m=leakage_range_m,
+        antenna=antenna,
+        hpf=hpf,
+        rx_spacing_m=rx_spacing_m,
+        quantize=quantize,
+    )
+    return synth(echoes, rng)

@@ -1,0 +1,624 @@
+"""The analytic multipath synthesizer (the default): SceneState -> Echoes -> ADC, every term physical.
+
+All amplitudes are voltage ratios received/transmitted for *isotropic* antennas at the centre wavelength
+``lambda`` (the ISK patterns, TX power, IF filter, noise and quantization are applied by
+:class:`sim.echo.adc.AdcSynthesis`). Friis/radar-equation normalisation: a point of radar cross-section
+``sigma`` at range ``R`` gives ``sqrt(sigma) lambda / ((4 pi)^1.5 R^2)``; an infinite mirror at normal
+distance ``h`` gives ``Gamma lambda / (4 pi 2h)`` (the image method: the radar's image is ``2h`` away).
+
+Terms (``label``) and their sources:
+
+- ``surface``: the liquid surface as a mirror (image method) with the liquid's normal-incidence
+  reflection coefficient (:mod:`sim.materials`), the slosh tilt through the surface normal (the echo comes
+  from the foot of the perpendicular, at distance ``h = n . (radar - surface point)``), and the coherent
+  roughness factor ``exp(-8 (pi sigma_h / lambda)^2)`` (Ament 1953).
+- ``surface_edge``: the finite opening. Physical optics (Kirchhoff) for a monostatic point source over a
+  plane region, ``E = (jk Gamma / 2 pi) h * integral exp(-2jkR) / R^3 dA``, integrated by parts in polar
+  coordinates about the foot point, is exactly ``Gamma [exp(-2jkh) / 2h - mean_phi h exp(-2jkR_b) / 2R_b^2]``
+  to first order in ``1/(kR)``, ``R_b(phi)`` the distance to the boundary along azimuth ``phi``: the mirror
+  term minus a ring of edge paths. The ring is sampled at ``ring_points`` azimuths (exact on axis, where
+  all ``R_b`` are equal; a periodic trapezoid rule off axis). Mirror and ring sit ~2.7 mm apart in range
+  here (within one 4.2 cm bin), so their beat across the sweep is the 3-9 dB Fresnel-zone ripple of
+  ``physics.md``. The wall/surface corner return arrives at the same delay as this ring and is not
+  modelled separately. With the foot point outside the opening (strong tilt) the mirror term is absent
+  and near and far boundary crossings both contribute.
+- ``surface_diffuse``: the power the rough surface removes from the coherent echo,
+  ``(1 - rho_s^2) |a_mirror|^2``, of which a fraction ``diffuse_fraction`` (0.3 default: an assumed
+  Kirchhoff/geometric-optics backscatter share for the mm-scale slopes of impact ripple) returns as
+  ``diffuse_points`` Rayleigh-fading scatterers inside the first Fresnel zone ``sqrt(lambda h / 2)``.
+- ``bottom``: the container bottom. When empty it is the first interface (mirror + edge ring, reflection
+  of the bottom as a slab, :func:`sim.materials.slab_reflection_transmission`). Under liquid it is seen
+  through the surface: ``Gamma_bottom (1 - Gamma_liquid^2) exp(-2 k0 n'' L)``, delayed by the optical depth
+  ``n' L``: water hides it beyond ~1.5 mm (0.16 mm power penetration), oil (``eps ~ 2.5``) shows it through.
+  The edge factor of the on-axis disc is applied as a scalar at the centre frequency (one path).
+- ``table_below``: the table seen through an empty container's bottom (slab transmission squared).
+- ``rim``: the rounded top of the target's wall, a torus of minor radius ``t/2``: per unit length a
+  high-frequency cylinder of echo width ``pi rho``, coherent around the ring on axis, i.e.
+  ``sigma = 2 pi rho L^2 / lambda |Gamma|^2`` for ring length ``L`` (finite-cylinder PO, Knott,
+  "Radar Cross Section", ch. 6); split into ``rim_points`` paths so that it decorrelates off axis.
+- ``table``: the table top outside the container's shadow on it: physical optics of a plane with a hole,
+  i.e. the edge ring at the shadow radius with a positive sign (same integration by parts as above).
+- ``gripper``, ``source_wall``, ``source_bottom``: faceted reflectors whose strength follows their
+  orientation. Rectangular faces: PO far field ``Gamma A cos(theta) / (4 pi R^2) sinc(k a u_a) sinc(k b u_b)``
+  (flat-plate RCS ``4 pi A^2 / lambda^2`` at normal incidence); discs: the Airy factor ``2 J1(x)/x``,
+  ``x = 2 k r sin(theta)``; the cylindrical wall: ``sigma = 2 pi r L^2 / lambda cos(psi) sinc^2(k L sin psi)``.
+  Near the radar the far-field plate formula exceeds the mirror limit ``Gamma lambda / (4 pi 2R)`` (a 4 cm
+  plate at 15 cm is ~1 Fresnel zone), so each facet is capped smoothly:
+  ``a = a_ff / sqrt(1 + |a_ff / a_mirror|^2)`` (an interpolation between the two exact limits, not a
+  Fresnel integral). Specular flashes follow: a 6 x 12 cm metal palm face-on at 12-16 cm gives
+  ``a ~ lambda / (8 pi R) ~ 1e-3``, 6-10 dB above the water surface at 25-30 cm (``~5e-4`` with
+  ``|Gamma| = 0.69``), and drops by > 15 dB once it turns 10 deg away; the PP source cup's wall
+  (``|Gamma| ~ 0.3`` as a 2 mm slab) flashes to ~0.5-1x the surface when its axis is broadside to the radar.
+  That is the regime the paper reports (gripper/source returns exceeding the surface during the pour).
+- ``stream``: the falling column, ``stream_points`` scatterers along it, each with mean cross-section
+  ``|Gamma_w|^2 pi r^2`` (the disturbed column seen end-on; an order-of-magnitude assumption, ~30 dB below
+  the surface) and Rayleigh fading redrawn every frame (the column's shape decorrelates in 20 ms at
+  ~1 m/s); they move away from the radar at the free-fall speed ``sqrt(2 g dz)``.
+- ``double``: radar -> facet -> liquid surface -> radar and the reverse order (same length, reciprocity):
+  bistatic PO of the facet towards the radar's image in the surface, times ``Gamma_surface rho_s``; kept when
+  the bounce point lies inside the opening. The antenna gains are corrected for the different departure
+  and arrival directions.
+
+Motion: the surface paths carry the level rate (``-dh/dt``) and the stream its fall speed; other bodies are
+treated as static within a frame (at < 0.1 m/s they move < 60 um during the 4 chirps).
+Paths weaker than ``min_amplitude`` (1e-9, ~20 dB below the thermal noise after the 4096-sample FFT
+gain) are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy.special import j1
+
+from radareye.config import RadarConfig
+from radareye.constants import C_M_PER_S, G_M_PER_S2
+from sim import materials as mat
+from sim.echo.adc import AdcSynthesis
+from sim.echo.base import Echoes
+from sim.state import SceneState
+
+_FOUR_PI = 4.0 * math.pi
+_FOUR_PI_15 = _FOUR_PI**1.5
+#: The six faces of a box: face axis index and sign (+x, -x, +y, -y, +z, -z).
+_FACE_I = np.array([0, 0, 1, 1, 2, 2])
+_FACE_S = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
+
+
+@lru_cache(maxsize=64)
+def _gamma_thick(material: str, freq_hz: float) -> complex:
+    return complex(mat.normal_reflection(material, freq_hz))
+
+
+@lru_cache(maxsize=64)
+def _slab(material: str, thickness_m: float, freq_hz: float) -> tuple[complex, complex]:
+    r, t = mat.slab_reflection_transmission(material, thickness_m, freq_hz)
+    return complex(r), complex(t)
+
+
+@lru_cache(maxsize=64)
+def _eps(material: str, freq_hz: float) -> complex:
+    return complex(mat.permittivity(material, freq_hz))
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise norms [N] and unit vectors [N, 3]."""
+    n = np.sqrt(np.einsum("ij,ij->i", v, v))
+    return n, v / np.maximum(n, 1e-12)[:, None]
+
+
+def _sinc(x: np.ndarray) -> np.ndarray:
+    """sin(x) / x (unnormalised)."""
+    return np.sinc(x / math.pi)
+
+
+def _airy(x: np.ndarray) -> np.ndarray:
+    """2 J1(x) / x, 1 at 0."""
+    x = np.asarray(x, dtype=np.float64)
+    safe = np.where(np.abs(x) < 1e-6, 1.0, x)
+    return np.where(np.abs(x) < 1e-6, 1.0, 2.0 * j1(safe) / safe)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (cheaper than np.cross for single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+class _Paths:
+    """Accumulates path chunks for one frame into preallocated buffers (world-frame arrival points)."""
+
+    def __init__(self, capacity: int = 256) -> None:
+        self.length_m = np.empty(capacity)  # round-trip path length [m]
+        self.amp = np.empty(capacity, dtype=np.complex128)
+        self.point = np.empty((capacity, 3))  # world point the path arrives from
+        self.vel = np.empty(capacity)
+        self.label: list[str] = []
+        self.n = 0
+
+    def add(self, length_m, amp, point, vel, label: str) -> None:
+        length_m = np.atleast_1d(length_m)
+        k = length_m.shape[0]
+        if k == 0:
+            return
+        i, j = self.n, self.n + k
+        if j > self.length_m.shape[0]:
+            grow = max(j, 2 * self.length_m.shape[0])
+            for name in ("length_m", "amp", "point", "vel"):
+                old = getattr(self, name)
+                new = np.empty((grow,) + old.shape[1:], dtype=old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        self.length_m[i:j] = length_m
+        self.amp[i:j] = amp
+        self.point[i:j] = point
+        self.vel[i:j] = vel
+        self.label.extend([label] * k)
+        self.n = j
+
+
+class AnalyticSynthesizer:
+    """Analytic multipath echo synthesizer (see the module docstring for every term and its source).
+
+    Args:
+        cfg: the radar waveform.
+        ring_points: azimuth samples of each physical-optics edge ring (surface/bottom opening).
+        rim_points: samples of the rim torus; ``table_points`` of the table's shadow edge.
+        stream_points: scatterers along the stream; ``diffuse_points``: fading scatterers of the rough
+            surface's incoherent return; ``diffuse_fraction`` the share of the lost coherent power returned.
+        rim_radius_m: rounding radius of the target's rim (default half the wall thickness).
+        rim_irregularity_m: rms height variation of the rim around the circumference (0.2 mm assumed for a
+            fire-polished glass): reduces the ring's coherence by the Ament factor.
+        double_bounce: include radar -> facet -> surface -> radar paths.
+        min_amplitude: drop paths weaker than this voltage ratio.
+        **adc_options: passed to :class:`sim.echo.adc.AdcSynthesis` (noise figure, TX power, leakage, ...).
+
+    ``echoes(state, rng=None)`` returns the paths; the fading terms draw from ``rng`` (default: a generator
+    seeded with ``state.frame``, so ``echoes`` alone is reproducible). ``frame(state, rng)`` returns the
+    complex64 ADC cube [chirps, rx, samples] in counts, drawing fading and noise from ``rng``.
+    """
+
+    name = "analytic"
+
+    def __init__(
+        self,
+        cfg: RadarConfig,
+        ring_points: int = 6,
+        rim_points: int = 4,
+        table_points: int = 3,
+        stream_points: int = 6,
+        diffuse_points: int = 3,
+        diffuse_fraction: float = 0.3,
+        rim_radius_m: float | None = None,
+        rim_irregularity_m: float = 0.2e-3,
+        double_bounce: bool = True,
+        min_amplitude: float = 1e-9,
+        **adc_options,
+    ) -> None:
+        self.config = cfg
+        self.adc = AdcSynthesis(cfg, **adc_options)
+        self.freq_hz = float(cfg.center_freq_hz)
+        self.wavelength_m = C_M_PER_S / self.freq_hz
+        self.k = 2.0 * math.pi / self.wavelength_m
+        self.ring_points = int(ring_points)
+        self.rim_points = int(rim_points)
+        self.table_points = int(table_points)
+        self.stream_points = int(stream_points)
+        self.diffuse_points = int(diffuse_points)
+        self.diffuse_fraction = float(diffuse_fraction)
+        self.rim_radius_m = rim_radius_m
+        self.double_bounce = bool(double_bounce)
+        self.min_amplitude = float(min_amplitude)
+        self.rim_irregularity_m = float(rim_irregularity_m)
+        self._ring_phi = 2.0 * math.pi * np.arange(self.ring_points) / self.ring_points
+        self._radar_rot = np.eye(3)
+        self._static_cache_key: tuple | None = None
+        self._static_cache_signal: np.ndarray | None = None
+
+    # ---- building blocks -------------------------------------------------------------------------------
+    def _mirror_amp(self, gamma: complex, h_m: float) -> complex:
+        return gamma * self.wavelength_m / (_FOUR_PI * 2.0 * h_m)
+
+    def _disc_po(
+        self,
+        paths: _Paths,
+        r0: np.ndarray,
+        centre: np.ndarray,
+        normal: np.ndarray,
+        radius_m: float,
+        gamma: complex,
+        rate_m_per_s: float,
+        label: str,
+    ) -> tuple[float, np.ndarray] | None:
+        """Mirror + PO edge ring of a plane disc (see module docstring). Returns (h, foot point) or None."""
+        h = float(normal @ (r0 - centre))
+        if h <= 1e-4:
+            return None
+        foot = r0 - h * normal
+        dvec = foot - centre
+        dvec = dvec - (dvec @ normal) * normal
+        delta = float(np.sqrt(dvec @ dvec))
+        lam4pi = self.wavelength_m / _FOUR_PI
+        if delta > 1e-9:
+            e1 = dvec / delta
+        else:
+            a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            e1 = a - (a @ normal) * normal
+            e1 /= np.sqrt(e1 @ e1)
+        e2 = _cross(normal, e1)
+        if delta < radius_m:
+            paths.add(2.0 * h, self._mirror_amp(gamma, h), foot, rate_m_per_s, label)
+        cphi = np.cos(self._ring_phi)
+        sphi = np.sin(self._ring_phi)
+        disc = radius_m**2 - (delta * sphi) ** 2
+        ok = disc >= 0
+        root = np.sqrt(np.where(ok, disc, 0.0))
+        w = cphi[:, None] * e1 + sphi[:, None] * e2  # [N, 3]
+        n = self.ring_points
+        for sign, rho in ((-1.0, -delta * cphi + root), (1.0, -delta * cphi - root)):
+            use = ok & (rho > 0)
+            if not use.any():
+                continue
+            rho_u = rho[use]
+            rb2 = h * h + rho_u**2
+            rb = np.sqrt(rb2)
+            amp = sign * gamma * lam4pi * h / (2.0 * rb2) / n
+            pts = foot + rho_u[:, None] * w[use]
+            paths.add(2.0 * rb, amp, pts, rate_m_per_s * h / rb, label + "_edge")
+        return h, foot
+
+    def _ring(
+        self,
+        paths: _Paths,
+        r0: np.ndarray,
+        centre: np.ndarray,
+        axis_x: np.ndarray,
+        axis_y: np.ndarray,
+        radius_m: float,
+        n_points: int,
+        unit_amp: np.ndarray | complex,
+        label: str,
+    ) -> None:
+        """``n_points`` paths on a circle; ``unit_amp`` the amplitude times R^2 of each point (complex)."""
+        phi = 2.0 * math.pi * (np.arange(n_points) + 0.5) / n_points
+        pts = centre + radius_m * (np.cos(phi)[:, None] * axis_x + np.sin(phi)[:, None] * axis_y)
+        r, _ = _unit(pts - r0)
+        paths.add(2.0 * r, np.asarray(unit_amp) / (r * r), pts, 0.0, label)
+
+    def _facets_mono(self, r0, centres, normals, t1, t2, len1, len2, gammas, shape):
+        """Monostatic PO amplitude of facets (rect or disc), near-field capped. Returns (R, amp)."""
+        r, u = _unit(centres - r0)
+        cos_t = -np.einsum("ij,ij->i", normals, u)
+        vis = cos_t > 0
+        area = np.where(shape == 0, len1 * len2, math.pi * (0.5 * len1) ** 2)
+        ua = np.einsum("ij,ij->i", u, t1)
+        ub = np.einsum("ij,ij->i", u, t2)
+        pat_rect = _sinc(self.k * len1 * ua) * _sinc(self.k * len2 * ub)
+        sin_t = np.sqrt(np.clip(1.0 - cos_t**2, 0.0, 1.0))
+        pat_disc = _airy(2.0 * self.k * (0.5 * len1) * sin_t)
+        pat = np.where(shape == 0, pat_rect, pat_disc)
+        a_ff = gammas * area * np.abs(cos_t) * pat / (_FOUR_PI * r * r)
+        a_m = np.abs(gammas) * self.wavelength_m / (_FOUR_PI * 2.0 * r)
+        amp = np.where(vis, a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2), 0.0)
+        return r, amp
+
+    # ---- the scene --------------------------------------------------------------------------------------
+    def _static(self, paths: _Paths, state: SceneState) -> None:
+        """Paths that depend only on the radar, target and table geometry: the rim and the table ring."""
+        lam = self.wavelength_m
+        f = self.freq_hz
+        r0 = np.asarray(state.radar.position_m, dtype=np.float64)
+        tgt = state.target
+        t_rot = tgt.pose.rotation
+        axis = t_rot[:, 2]
+        base = tgt.pose.position_m
+        a_in = tgt.inner_radius_m
+        g_table = _gamma_thick("wood", f)
+        # rim: torus of the wall's rounded top
+        x_c, y_c = t_rot[:, 0], t_rot[:, 1]
+        t_wall = tgt.wall_thickness_m
+        rho_r = self.rim_radius_m if self.rim_radius_m is not None else t_wall / 2.0
+        if self.rim_points and rho_r > 0:
+            a_r = a_in + t_wall / 2.0
+            g_rim = abs(_gamma_thick(tgt.material, f))
+            length = 2.0 * math.pi * a_r
+            sqrt_sigma = g_rim * math.sqrt(2.0 * math.pi * rho_r / lam) * length
+            irregular = float(mat.roughness_amplitude_factor(self.rim_irregularity_m, 1.0, lam))
+            unit = irregular * sqrt_sigma * lam / _FOUR_PI_15 / self.rim_points
+            rim_c = base + tgt.inner_height_m * axis  # top of the torus
+            self._ring(paths, r0, rim_c, x_c, y_c, a_r, self.rim_points, unit, "rim")
+
+        # table outside the container's shadow
+        if self.table_points:
+            a_o = a_in + t_wall
+            h_t = float(r0[2] - state.table_z_m)
+            top = float(base[2] + tgt.inner_height_m - state.table_z_m)
+            if h_t > top + 1e-3:
+                rho_sh = a_o * h_t / (h_t - top)
+                unit = g_table * (lam / _FOUR_PI) * h_t / 2.0 / self.table_points
+                centre_t = np.array([base[0], base[1], state.table_z_m])
+                self._ring(
+                    paths,
+                    r0,
+                    centre_t,
+                    np.array([1.0, 0, 0]),
+                    np.array([0, 1.0, 0]),
+                    rho_sh,
+                    self.table_points,
+                    unit,
+                    "table",
+                )
+
+    def _static_key(self, state: SceneState) -> tuple:
+        t = state.target
+        return (
+            state.radar.position_m.tobytes(),
+            state.radar.rotation.tobytes(),
+            t.pose.position_m.tobytes(),
+            t.pose.rotation.tobytes(),
+            t.inner_radius_m,
+            t.inner_height_m,
+            t.wall_thickness_m,
+            t.material,
+            state.table_z_m,
+        )
+
+    def echoes(self, state: SceneState, rng: np.random.Generator | None = None) -> Echoes:
+        """Propagation paths of one frame (directions in the radar frame). See the class docstring."""
+        if rng is None:
+            rng = np.random.default_rng(state.frame)
+        paths = _Paths()
+        self._dynamic(paths, state, rng)
+        self._static(paths, state)
+        return self._finish(paths, state)
+
+    def _dynamic(self, paths: _Paths, state: SceneState, rng: np.random.Generator) -> None:
+        """Paths that change from frame to frame (surface, bottom, facets, stream, double bounces)."""
+        self._radar_rot = state.radar.rotation
+        lam = self.wavelength_m
+        f = self.freq_hz
+        r0 = np.asarray(state.radar.position_m, dtype=np.float64)
+        tgt = state.target
+        t_rot = tgt.pose.rotation
+        axis = t_rot[:, 2]
+        base = tgt.pose.position_m
+        a_in = tgt.inner_radius_m
+        liq = state.liquid
+        level = max(float(liq.level_m), 0.0)
+        has_liquid = level > 1e-5
+
+        # first interface: liquid surface, or the bottom when empty
+        r_bot, t_bot = _slab(tgt.material, tgt.wall_thickness_m, f)
+        g_table = _gamma_thick("wood", f)
+        bottom_thickness = max(float(axis @ base) - state.table_z_m, 0.0)
+        g_bottom_total = r_bot + t_bot**2 * g_table * np.exp(-2j * self.k * bottom_thickness)
+        rho_s = 1.0
+        surf = None
+        if has_liquid:
+            normal = np.asarray(liq.surface_normal, dtype=np.float64)
+            normal = normal / np.sqrt(normal @ normal)
+            g_liq = _gamma_thick(liq.material, f)
+            rho_s = float(mat.roughness_amplitude_factor(liq.roughness_rms_m, 1.0, lam))
+            centre = base + level * axis
+            surf = self._disc_po(
+                paths, r0, centre, normal, a_in, g_liq * rho_s, -float(liq.velocity_m_per_s), "surface"
+            )
+            if surf is not None:
+                h, foot = surf
+                # incoherent share of the rough surface
+                lost = (1.0 - rho_s**2) * self.diffuse_fraction
+                if lost > 1e-6 and self.diffuse_points:
+                    nd = self.diffuse_points
+                    rf = min(math.sqrt(lam * h / 2.0), a_in)
+                    ang = rng.uniform(0, 2 * math.pi, nd)
+                    rad = rf * np.sqrt(rng.uniform(0, 1, nd))
+                    e1 = _cross(normal, np.array([0.0, 1.0, 0.0]))
+                    e1 = e1 / max(np.sqrt(e1 @ e1), 1e-12)
+                    e2 = _cross(normal, e1)
+                    pts = foot + rad[:, None] * (np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
+                    pts = pts + rng.normal(0, liq.roughness_rms_m, nd)[:, None] * normal
+                    rd, _ = _unit(pts - r0)
+                    mean_pow = lost * abs(self._mirror_amp(g_liq, h)) ** 2 / nd
+                    fade = (rng.standard_normal(nd) + 1j * rng.standard_normal(nd)) * math.sqrt(mean_pow / 2.0)
+                    paths.add(2.0 * rd, fade, pts, -float(liq.velocity_m_per_s), "surface_diffuse")
+                # the bottom through the liquid
+                eps_l = _eps(liq.material, f)
+                n_l = np.sqrt(eps_l)
+                n_l = complex(n_l.real, -abs(n_l.imag))
+                att = math.exp(-2.0 * self.k * abs(n_l.imag) * level)
+                if att > 1e-4:
+                    hb = float(axis @ (r0 - base)) + (n_l.real - 1.0) * level
+                    amp = self._mirror_amp(g_bottom_total * (1.0 - g_liq**2) * att, hb)
+                    re2 = hb * hb + a_in * a_in
+                    edge = 1.0 - hb * hb / re2 * np.exp(-2j * self.k * (math.sqrt(re2) - hb))
+                    paths.add(2.0 * hb, amp * edge, base, 0.0, "bottom")
+        else:
+            normal = axis
+            surf = self._disc_po(paths, r0, base, axis, a_in, g_bottom_total, 0.0, "bottom")
+
+        # facets: gripper box faces, source wall and bottom
+        fc, fn, f1, f2, l1, l2, fg, fs, flab = [], [], [], [], [], [], [], [], []
+        if state.gripper:
+            rots = np.stack([b.pose.rotation for b in state.gripper])  # [B, 3, 3]
+            pos = np.stack([b.pose.position_m for b in state.gripper])  # [B, 3]
+            ext = np.stack([np.asarray(b.half_extents_m, dtype=np.float64) for b in state.gripper])  # [B, 3]
+            g_box = np.array([_gamma_thick(b.material, f) for b in state.gripper])
+            axes = rots.transpose(0, 2, 1)  # [B, axis, xyz]
+            i_ax, j_ax, k_ax = _FACE_I, (_FACE_I + 1) % 3, (_FACE_I + 2) % 3
+            nb = len(state.gripper)
+            fn.append((_FACE_S[None, :, None] * axes[:, i_ax, :]).reshape(-1, 3))
+            fc.append(
+                (pos[:, None, :] + (_FACE_S[None, :] * ext[:, i_ax])[:, :, None] * axes[:, i_ax, :]).reshape(-1, 3)
+            )
+            f1.append(axes[:, j_ax, :].reshape(-1, 3))
+            f2.append(axes[:, k_ax, :].reshape(-1, 3))
+            l1.append((2 * ext[:, j_ax]).reshape(-1))
+            l2.append((2 * ext[:, k_ax]).reshape(-1))
+            fg.append(np.repeat(g_box, 6))
+            fs.append(np.zeros(6 * nb, dtype=int))
+            flab.extend(["gripper"] * (6 * nb))
+        src = state.source
+        cyl = None
+        if src is not None:
+            s_rot = src.pose.rotation
+            s_ax = s_rot[:, 2]
+            r_out = src.inner_radius_m + src.wall_thickness_m
+            g_wall, _ = _slab(src.material, src.wall_thickness_m, f)
+            fc.append((src.pose.position_m - src.wall_thickness_m * s_ax)[None])
+            fn.append(-s_ax[None])
+            f1.append(s_rot[:, 0][None])
+            f2.append(s_rot[:, 1][None])
+            l1.append(np.array([2 * r_out]))
+            l2.append(np.array([2 * r_out]))
+            fg.append(np.array([g_wall]))
+            fs.append(np.ones(1, dtype=int))
+            flab.append("source_bottom")
+            cyl = (src.pose.position_m + 0.5 * src.inner_height_m * s_ax, s_ax, r_out, src.inner_height_m, g_wall)
+        if fc:
+            centres = np.concatenate(fc)
+            normals = np.concatenate(fn)
+            t1 = np.concatenate(f1)
+            t2 = np.concatenate(f2)
+            len1 = np.concatenate(l1)
+            len2 = np.concatenate(l2)
+            gammas = np.concatenate(fg).astype(np.complex128)
+            shape = np.concatenate(fs)
+            rf, af = self._facets_mono(r0, centres, normals, t1, t2, len1, len2, gammas, shape)
+            labels = np.array(flab, dtype=object)
+            keep = np.abs(af) > self.min_amplitude
+            if keep.any():
+                for lab in ("gripper", "source_bottom"):
+                    sel = keep & (labels == lab)
+                    if sel.any():
+                        paths.add(2.0 * rf[sel], af[sel], centres[sel], 0.0, lab)
+            if self.double_bounce and surf is not None:
+                self._double(
+                    paths,
+                    r0,
+                    surf,
+                    normal,
+                    base,
+                    axis,
+                    a_in,
+                    g_liq if has_liquid else g_bottom_total,
+                    rho_s,
+                    centres,
+                    normals,
+                    t1,
+                    t2,
+                    len1,
+                    len2,
+                    gammas,
+                    shape,
+                )
+        if cyl is not None:
+            c_mid, s_ax, r_out, length, g_wall = cyl
+            d = c_mid - r0
+            along = d @ s_ax
+            perp = d - along * s_ax
+            pn = math.sqrt(perp @ perp)
+            if pn > r_out:
+                sp = c_mid - r_out * perp / pn  # the wall's line nearest the radar, mid-height
+                rr = float(np.sqrt((sp - r0) @ (sp - r0)))
+                sin_psi = float((sp - r0) @ s_ax) / rr
+                cos_psi = math.sqrt(max(1.0 - sin_psi**2, 0.0))
+                sigma = 2.0 * math.pi * r_out * length**2 / lam * cos_psi * float(_sinc(self.k * length * sin_psi)) ** 2
+                a_ff = abs(g_wall) * math.sqrt(sigma) * lam / (_FOUR_PI_15 * rr * rr)
+                a_m = abs(g_wall) * lam / (_FOUR_PI * 2.0 * rr)
+                a = a_ff / math.sqrt(1.0 + (a_ff / a_m) ** 2)
+                if a > self.min_amplitude:
+                    paths.add(2.0 * rr, a * g_wall / abs(g_wall), sp, 0.0, "source_wall")
+
+        # stream
+        sp_pts = np.asarray(state.stream.points_m, dtype=np.float64)
+        if self.stream_points and sp_pts.shape[0] >= 2:
+            idx = np.unique(np.linspace(0, sp_pts.shape[0] - 1, self.stream_points).round().astype(int))
+            pts = sp_pts[idx]
+            radii = np.asarray(state.stream.radii_m, dtype=np.float64)[idx]
+            surface_z = float(base[2] + level)
+            above = pts[:, 2] > surface_z
+            if above.any():
+                pts, radii = pts[above], radii[above]
+                rs, us = _unit(pts - r0)
+                g_w = abs(_gamma_thick(liq.material, f))
+                mean = g_w * np.sqrt(math.pi) * radii * lam / (_FOUR_PI_15 * rs * rs)
+                fade = (rng.standard_normal(len(rs)) + 1j * rng.standard_normal(len(rs))) / math.sqrt(2.0)
+                v_fall = np.sqrt(2.0 * G_M_PER_S2 * np.maximum(sp_pts[0, 2] - pts[:, 2], 0.0))
+                paths.add(2.0 * rs, mean * fade, pts, -us[:, 2] * v_fall, "stream")
+
+    def _double(
+        self, paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, centres, normals, t1, t2, len1, len2, gammas, shape
+    ) -> None:
+        """radar -> facet -> surface -> radar (and reverse): bistatic PO towards the radar's image."""
+        h, foot = surf
+        img = r0 - 2.0 * h * normal
+        r1, u1 = _unit(centres - r0)
+        r2, u2 = _unit(img - centres)
+        ok = (-np.einsum("ij,ij->i", normals, u1) > 0) & (np.einsum("ij,ij->i", normals, u2) > 0)
+        # bounce point on the surface plane along facet -> image
+        hf = (centres - foot) @ normal  # facet height above the surface
+        ok &= hf > 0
+        s = hf / np.maximum(-(u2 @ normal), 1e-9)
+        bounce = centres + s[:, None] * u2
+        surface_centre = base + (foot - base) @ axis * axis
+        off = bounce - surface_centre
+        off = off - (off @ axis)[:, None] * axis
+        ok &= np.einsum("ij,ij->i", off, off) < a_in * a_in
+        if not ok.any():
+            return
+        q = u1 - u2
+        area = np.where(shape == 0, len1 * len2, math.pi * (0.5 * len1) ** 2)
+        obliq = 0.5 * np.abs(np.einsum("ij,ij->i", normals, u2 - u1))
+        qt = np.sqrt(np.maximum(np.einsum("ij,ij->i", q, q) - np.einsum("ij,ij->i", q, normals) ** 2, 0.0))
+        pat = np.where(
+            shape == 0,
+            _sinc(0.5 * self.k * len1 * np.einsum("ij,ij->i", q, t1))
+            * _sinc(0.5 * self.k * len2 * np.einsum("ij,ij->i", q, t2)),
+            _airy(self.k * (0.5 * len1) * qt),
+        )
+        g = gammas * g_s
+        a_ff = g * area * obliq * pat / (_FOUR_PI * r1 * r2)
+        a_m = np.abs(g) * self.wavelength_m / (_FOUR_PI * (r1 + r2))
+        amp = a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2)
+        ok &= np.abs(amp) > self.min_amplitude
+        if not ok.any():
+            return
+        amp, r1, r2, c, b = amp[ok], r1[ok], r2[ok], centres[ok], bounce[ok]
+        corr_f = corr_b = np.ones(len(amp))
+        ant = self.adc.antenna
+        if ant is not None:
+            rot = self._radar_rot
+            gf = ant.power_gain(_unit(c - r0)[1] @ rot)
+            gb = ant.power_gain(_unit(b - r0)[1] @ rot)
+            corr_f = np.sqrt(gb / np.maximum(gf, 1e-30))  # arrives from the facet, left the radar to the surface
+            corr_b = np.sqrt(gf / np.maximum(gb, 1e-30))
+        paths.add(r1 + r2, amp * corr_f, c, 0.0, "double")
+        paths.add(r1 + r2, amp * corr_b, b, 0.0, "double")
+
+    def _finish(self, paths: _Paths, state: SceneState) -> Echoes:
+        n = paths.n
+        if n == 0:
+            return Echoes.concat([])
+        amp = paths.amp[:n]
+        keep = np.abs(amp) > self.min_amplitude
+        _, u = _unit(paths.point[:n][keep] - state.radar.position_m)
+        return Echoes(
+            delay_s=paths.length_m[:n][keep] / C_M_PER_S,
+            amplitude=amp[keep],
+            direction=u @ state.radar.rotation,
+            velocity_m_per_s=paths.vel[:n][keep],
+            label=np.array(paths.label, dtype=object)[keep],
+        )
+
+    def frame(self, state: SceneState, rng: np.random.Generator) -> np.ndarray:
+        """ADC cube of one frame: complex64 [chirps, rx, samples] in counts (fading and noise from ``rng``)."""
+        key = self._static_key(state)
+        if key != self._static_cache_key:
+            sp = _Paths()
+            self._static(sp, state)
+            self._static_cache_signal = self.adc.signal(self._finish(sp, state))
+            self._static_cache_key = key
+        paths = _Paths()
+        self._dynamic(paths, state, rng)
+        return self.adc(self._finish(paths, state), rng, static_signal=self._static_cache_signal)
