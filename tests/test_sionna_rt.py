@@ -240,3 +240,20 @@ def test_short_pouring_scene_on_the_cpu(cfg) -> None:
     for roles in traced:
         assert not (set(roles) & {"target", "liquid"}) or set(roles) & {"source", "gripper"}, roles
     assert len(synth.solve_times_s) == len(pick)
+
+
+def test_source_appearing_later_gets_its_own_material(cfg, traced_metal_table) -> None:
+    """A source container parked (default glass) in the first frames, then an upright PP cup under the
+    radar: its bottom sheet is a 2 mm PP slab seen through the opening (slab reflection, image method)."""
+    synth = traced_metal_table
+    synth.traced_echoes(make_state(frame=40))
+    cup = Container("cup", Pose(np.array([0.0, 0.0, 0.1]), np.eye(3)), 0.035, 0.08, 0.002, "pp")
+    e = synth.traced_echoes(make_state(frame=41, source=cup))
+    onaxis = [i for i, lbl in enumerate(e.label) if lbl == "rt:source" and e.direction[i, 2] > 1 - 1e-9]
+    assert len(onaxis) == 1, list(zip(e.label, e.delay_s * C_M_PER_S / 2, strict=True))  # the rim diffracts off axis
+    k = onaxis[0]
+    range_m = 0.5 - (0.1 - 0.001)  # the bottom sheet sits at mid-thickness
+    assert e.delay_s[k] * C_M_PER_S / 2 == pytest.approx(range_m, abs=1e-6)
+    refl, _ = materials.slab_reflection_transmission("pp", 0.002, cfg.center_freq_hz)
+    assert e.amplitude[k] == pytest.approx(refl * cfg.wavelength_m / (4 * np.pi * 2 * range_m), rel=1e-3)
+    assert synth._objects["source"].radio_material.name == "rm-pp-2.000mm"
