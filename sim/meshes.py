@@ -227,7 +227,9 @@ def scene_parts(state: SceneState, layout: MeshLayout, source_material: str | No
     empty = liquid.level_m < MIN_LEVEL_M
     level = Liquid(max(liquid.level_m, MIN_LEVEL_M), liquid.material, liquid.surface_normal)
     lv, lf = liquid_local_mesh(target, level, seg)
-    parts.append(MeshPart("liquid", "liquid", _placed(target.pose, lv, empty), lf, liquid.material, LIQUID_THICKNESS_M))
+    parts.append(
+        MeshPart("liquid", "liquid", _placed(target.pose, lv, empty), lf, liquid.material, LIQUID_THICKNESS_M, empty)
+    )
 
     source = state.source
     parked = source is None

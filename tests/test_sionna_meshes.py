@@ -79,7 +79,8 @@ def test_layout_keeps_parts_and_vertex_counts_and_parks_missing_ones() -> None:
     by_name = {p.name: p for p in sparse}
     for name in ("liquid", "source", "gripper1", "gripper2"):
         assert by_name[name].vertices_m[:, 2].max() < PARK_OFFSET_M[2] / 2, name
-    assert by_name["source"].parked and by_name["gripper2"].parked and not by_name["gripper0"].parked
+    assert all(by_name[n].parked for n in ("liquid", "source", "gripper1", "gripper2"))
+    assert not any(p.parked for p in full[:5]) and not by_name["gripper0"].parked
     # the present parts stay in the room (within 1 m of the origin)
     for name in ("table", "target", "gripper0"):
         assert np.abs(by_name[name].vertices_m).max() < 1.0, name

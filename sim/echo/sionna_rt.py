@@ -292,7 +292,6 @@ class SionnaSynthesizer:
         scene.add(objects)
         self._objects = {p.name: o for p, o in zip(parts, objects, strict=True)}
         self._roles_by_id = {int(o.object_id): p.role for p, o in zip(parts, objects, strict=True)}
-        self._part_role = {p.name: p.role for p in parts}
         self._vp_keys = {p.name: o.mi_mesh.id() + ".vertex_positions" for p, o in zip(parts, objects, strict=True)}
         for o in objects:
             o.velocity = mi.Vector3f(0.0, 0.0, 0.0)
@@ -334,6 +333,8 @@ class SionnaSynthesizer:
         t0 = time.perf_counter()
         if len(state.gripper) > self._layout.num_gripper_slots:
             self._build(state)  # more boxes than slots: rebuild (the next solve recompiles)
+        if state.source is not None:
+            self._source_material = state.source.material  # a parked source keeps its last material
         parts = scene_parts(state, self._layout, self._source_material)
         params = self._scene.mi_scene_params
         dt = None
