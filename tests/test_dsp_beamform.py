@@ -138,3 +138,43 @@ def test_default_grid_covers_container_and_excludes_leakage(cfg):
     assert g2.ranges_m[0] >= 0.06  # opening unknown: everything beyond the leakage region
     with pytest.raises(RadarEyeError):
         default_grid(cfg, MountGeometry(radar_height_m=0.1, container_height_m=0.2))
+
+
+def _fixture_cfg():
+    """The real capture's layout (3 TX TDM x 64 loops x 4 RX x 256 samples) on the default profile; its own
+    profile was not published, and range *bins* do not depend on it."""
+    import re
+
+    from radareye.config import parse_cfg_text
+
+    txt = default_config().to_cfg().replace("channelCfg 15 1 0", "channelCfg 15 7 0")
+    txt = re.sub(
+        r"chirpCfg 0 0 0 (.*) 1\n",
+        lambda m: "".join(f"chirpCfg {i} {i} 0 {m.group(1)} {1 << i}\n" for i in range(3)),
+        txt,
+    )
+    txt = txt.replace("frameCfg 0 0 4 0 20 1 0", "frameCfg 0 2 64 0 100 1 0")
+    return parse_cfg_text(txt, source="fixture-layout.cfg")
+
+
+@pytest.mark.parametrize("window", ["none", "hann"])
+def test_real_capture_corner_reflector(window):
+    """TI's corner reflector at range bin 38: the spectrum peaks there, at boresight, with the device's
+    positive-beat sign (the conjugated data, i.e. the opposite convention, has no peak there)."""
+    from radareye.io.replay import decode_frame
+
+    path = fixture_path("raw_adc/iwr6843_dca1000_adc_data_Raw_0.bin")
+    cfg = _fixture_cfg()
+    assert cfg.frame_shape == (192, 4, 256) and cfg.tx_order == (0, 1, 2)
+    adc = decode_frame(np.fromfile(path, dtype=np.int16), cfg, "IQ", "iiqq")
+    res = cfg.range_resolution_m
+    grid = make_grid((-1.0, 1.0), (30 * res, 46 * res), 21, 17)  # one point per range bin 30..46
+    bf = Beamformer(cfg, grid, window=window)
+    spec = bf(adc)
+    i, j = np.unravel_index(np.argmax(spec.power), spec.power.shape)
+    assert j + 30 == 38
+    assert abs(grid.angles_rad[i]) < 0.15
+    lit = beamform_literal(window_weights(window, 256) * spec.r, cfg.freqs_hz, grid, bf.spacing_m)
+    assert rel_err(spec.power, lit) <= 1e-4
+    mirrored = bf.power(np.conj(spec.r))
+    assert mirrored[:, 8].max() < 0.2 * spec.power[i, j]

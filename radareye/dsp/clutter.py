@@ -34,7 +34,7 @@ import numpy as np
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S
 from radareye.dsp.geometry import LEAKAGE_RANGE_M, container_range_window_m
-from radareye.dsp.refine import refine_range_ml
+from radareye.dsp.refine import refine_range_ml, refine_range_ml_rows
 from radareye.dsp.types import MountGeometry
 from radareye.errors import RadarEyeError
 
@@ -79,6 +79,14 @@ def fit_point_echo(
     off-axis echo shifts it by up to 3 d sin(angle) / 2, a few mm) and a weighted least-squares complex
     amplitude. Returns (common range [m], model complex128 [rx, samples] = A_m exp(j 2 pi f_k 2 R_m / c)).
     """
+    r_common, model, _ = _fit_point_echo(x, freqs_hz, range0_m, bounds_m)
+    return r_common, model
+
+
+def _fit_point_echo(
+    x: np.ndarray, freqs_hz: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """:func:`fit_point_echo` plus the unit-modulus steering exp(j 2 pi f_k 2 R_m / c) [rx, samples]."""
     x = np.asarray(x, dtype=np.complex128)
     f = np.asarray(freqs_hz, dtype=np.float64)
     w = hann_weights(f.shape[0])
@@ -86,14 +94,12 @@ def fit_point_echo(
     r_common = refine_range_ml(xw, f, range0_m)
     if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
         r_common = float(range0_m)
-    model = np.empty_like(x)
-    for m in range(x.shape[0]):
-        r_m = refine_range_ml(xw[m], f, r_common, n_iter=3)
-        if abs(r_m - r_common) > 0.01:  # the per-antenna refinement only corrects the array term (mm)
-            r_m = r_common
-        steer = np.exp(4j * np.pi * f * r_m / C_M_PER_S)
-        model[m] = (np.vdot(steer, xw[m]) / w.sum()) * steer
-    return r_common, model
+    r_m = refine_range_ml_rows(xw, f, r_common, n_iter=3)
+    r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)  # per antenna only the array term (mm)
+    steer = np.exp(4j * np.pi * f[None, :] * r_m[:, None] / C_M_PER_S)
+    amp = (np.conj(steer) * xw).sum(axis=1) / w.sum()
+    model = amp[:, None] * steer
+    return r_common, model, steer
 
 
 class NoClutter(ClutterFilter):
@@ -194,16 +200,36 @@ class SurfaceExcludingBackground(ClutterFilter):
     """Background learnt without an empty scene, the surface echo kept out of it (see module docstring).
 
     Per frame: e = r - b; the surface is the strongest echo of the Hann-windowed matched-filter profile
-    sum_m |E_m(R)|^2 inside ``search_window_m`` (within ``gate_m`` of the last surface once one was found);
+    sum_m |E_m(R)|^2 inside ``search_window_m``: within ``gate_m`` of the last surface once one was found
+    (the surface moves a few mm per frame at most, so a strong transient echo elsewhere, e.g. the gripper
+    passing through the container's range window, cannot capture the fit); on acquisition (first frame)
+    ranges within ``rim_guard_m`` of ``rim_range_m`` are left out, as the rim can outshine a low surface
+    (a level within ``rim_guard_m`` of the rim at start-up is therefore not acquired; it is tracked once it
+    gets there);
     each antenna's range is refined by ML and its complex amplitude fitted by least squares, giving the
     point-echo model s_hat[m, k] = A_m exp(j 2 pi f_k 2 R_m / c). Then b <- b + alpha (r - s_hat - b) and
     the output is r - b (which holds the surface, whether static or moving).
+
+    Known limit: the split r = b + s_hat of a static scene is ambiguous, so a surface that entered b (the
+    fit followed another echo for longer than ~1/alpha frames, e.g. a strong gripper crossing the surface's
+    range) stays there until it moves. Removing b's component along the surface steering would prevent
+    that but also strips the rim from b as the level nears it (within a range bin): tried, rejected.
 
     Args:
         freqs_hz: float [samples], the sampled RF frequencies (``cfg.freqs_hz``).
         search_window_m: one-way range window [m] where the surface can be (the container's).
         alpha: update gain of the background (time constant 1/alpha frames; 0.05 = 0.4 s at 50 Hz).
-        gate_m: once a surface is found, search only within this distance of it [m].
+        gate_m: once a surface is found, search only within this distance of it [m] (default 8 mm: 0.4 m/s
+            at 50 Hz).
+        rim_range_m: range of the rim [m] (None: no rim exclusion at acquisition).
+        rim_guard_m: half-width of the rim exclusion [m].
+        n_interferer_passes: rounds of "fit the strongest other echo within ``interferer_span_m`` of the
+            surface (when above ``interferer_ratio`` of the surface's power), refit the surface without it"
+            (0: single-echo fit). The interferer is only modelled for the fit; it still enters the
+            background like any other echo.
+        reacquire_ratio, reacquire_frames: when another peak of the window is ``reacquire_ratio`` times
+            stronger (power) than the tracked surface for ``reacquire_frames`` frames in a row, the
+            surface is searched anew (acquisition) in the next frame.
         initial: optional starting background [rx, samples] (e.g. an empty-scene capture); zeros otherwise.
         n_search: points of the coarse search grid over the window.
     """
@@ -215,9 +241,16 @@ class SurfaceExcludingBackground(ClutterFilter):
         freqs_hz: np.ndarray,
         search_window_m: tuple[float, float],
         alpha: float = 0.05,
-        gate_m: float = 0.03,
+        gate_m: float = 0.008,
         initial: np.ndarray | None = None,
         n_search: int = 64,
+        rim_range_m: float | None = None,
+        rim_guard_m: float = 0.025,
+        n_interferer_passes: int = 2,
+        interferer_ratio: float = 0.1,
+        interferer_span_m: float = 0.12,
+        reacquire_ratio: float = 4.0,
+        reacquire_frames: int = 3,
     ) -> None:
         if not 0.0 < alpha <= 1.0:
             raise RadarEyeError(f"SurfaceExcludingBackground: alpha must be in (0, 1], got {alpha}")
@@ -228,10 +261,18 @@ class SurfaceExcludingBackground(ClutterFilter):
         self.search_window_m = (float(r0), float(r1))
         self.alpha = float(alpha)
         self.gate_m = float(gate_m)
+        self.rim_range_m = None if rim_range_m is None else float(rim_range_m)
+        self.rim_guard_m = float(rim_guard_m)
+        self.n_interferer_passes = int(n_interferer_passes)
+        self.interferer_ratio = float(interferer_ratio)
+        self.interferer_span_m = float(interferer_span_m)
+        self.reacquire_ratio = float(reacquire_ratio)
+        self.reacquire_frames = int(reacquire_frames)
         self.initial = None if initial is None else np.asarray(initial, dtype=np.complex128)
         k = self.freqs_hz.shape[0]
         self._ranges = np.linspace(r0, r1, int(n_search))
         hann = hann_weights(k)
+        self._w = hann
         self._e = (
             hann[:, None] * np.exp(-4j * np.pi * self.freqs_hz[:, None] * self._ranges[None, :] / C_M_PER_S)
         ).astype(np.complex64)
@@ -243,15 +284,72 @@ class SurfaceExcludingBackground(ClutterFilter):
         self.surface_range_m = math.nan
         #: the last surface model s_hat, complex128 [rx, samples] (None before the first frame).
         self.surface_model: np.ndarray | None = None
+        #: how often the surface was searched anew after losing it.
+        self.n_reacquired = 0
+        self._n_weaker = 0
+        self._steer: np.ndarray | None = None
+
+    def _peak_power(self, model: np.ndarray, steer: np.ndarray) -> float:
+        """Peak of the weighted profile sum_m |X_m|^2 of a fitted point echo: sum_m |A_m|^2 (sum w)^2."""
+        amp = model[:, 0] / steer[:, 0]
+        return float(np.sum(np.abs(amp) ** 2)) * float(self._w.sum()) ** 2
 
     def _fit_surface(self, e: np.ndarray) -> np.ndarray:
-        prof = (np.abs(e.astype(np.complex64) @ self._e) ** 2).sum(axis=0)
-        if math.isfinite(self.surface_range_m):
-            prof = np.where(np.abs(self._ranges - self.surface_range_m) <= self.gate_m, prof, -1.0)
-        i = int(np.argmax(prof))
-        lo, hi = self.search_window_m
-        r_fit, model = fit_point_echo(e, self.freqs_hz, float(self._ranges[i]), (lo - self.gate_m, hi + self.gate_m))
+        e_prof = e.astype(np.complex64) @ self._e
+        prof = (np.abs(e_prof) ** 2).sum(axis=0)
+        rg = self._ranges
+        step = float(rg[1] - rg[0]) if rg.shape[0] > 1 else self.gate_m
+        # local maxima of the profile (end points count when not below their neighbour)
+        peak = np.ones(rg.shape[0], dtype=bool)
+        peak[1:] &= prof[1:] >= prof[:-1]
+        peak[:-1] &= prof[:-1] >= prof[1:]
+        prev = self.surface_range_m
+        if math.isfinite(prev):
+            # tracking: the strongest peak within the gate; none there: start from the last range
+            cand = peak & (np.abs(rg - prev) <= self.gate_m)
+            start = float(rg[int(np.argmax(np.where(cand, prof, -1.0)))]) if cand.any() else prev
+            bounds = (prev - self.gate_m - step, prev + self.gate_m + step)
+        else:
+            # acquisition: the strongest peak in the window, the rim's left out
+            cand = peak.copy()
+            if self.rim_range_m is not None:
+                cand &= np.abs(rg - self.rim_range_m) > self.rim_guard_m
+            i = int(np.argmax(np.where(cand, prof, -1.0))) if cand.any() else int(np.argmax(prof))
+            start = float(rg[i])
+            bounds = (start - 1.5 * step, start + 1.5 * step)
+        r_fit, model, steer = _fit_point_echo(e, self.freqs_hz, start, bounds)
+        # A strong echo within a few bins (gripper, source container) pulls the single-echo fit: fit it too
+        # and refit the surface without it (alternating, ``n_interferer_passes`` times).
+        p_surf = self._peak_power(model, steer)
+        for _ in range(self.n_interferer_passes):
+            rest = e - model
+            prof_r = (np.abs(e_prof - model.astype(np.complex64) @ self._e) ** 2).sum(axis=0)
+            pk = np.ones(rg.shape[0], dtype=bool)
+            pk[1:] &= prof_r[1:] >= prof_r[:-1]
+            pk[:-1] &= prof_r[:-1] >= prof_r[1:]
+            pk &= (np.abs(rg - r_fit) > 2.0 * step) & (np.abs(rg - r_fit) <= self.interferer_span_m)
+            if not pk.any():
+                break
+            k = int(np.argmax(np.where(pk, prof_r, -1.0)))
+            if prof_r[k] < self.interferer_ratio * p_surf:
+                break
+            g0 = float(rg[k])
+            _, g_model = fit_point_echo(rest, self.freqs_hz, g0, (g0 - 1.5 * step, g0 + 1.5 * step))
+            r_fit, model, steer = _fit_point_echo(e - g_model, self.freqs_hz, r_fit, bounds)
         self.surface_range_m = r_fit
+        self._steer = steer
+        # Re-acquisition: another peak in the window much stronger than the tracked one for a few frames
+        # means the fit lost the surface (e.g. swapped to an echo crossing it): search anew next frame.
+        pk_all = peak & (np.abs(rg - r_fit) > 2.0 * step)
+        if self.rim_range_m is not None:
+            pk_all &= np.abs(rg - self.rim_range_m) > self.rim_guard_m
+        p_other = float(np.max(np.where(pk_all, prof, -1.0))) if pk_all.any() else -1.0
+        p_here = self._peak_power(model, steer)
+        self._n_weaker = self._n_weaker + 1 if p_other > self.reacquire_ratio * p_here else 0
+        if self._n_weaker >= self.reacquire_frames:
+            self.surface_range_m = math.nan
+            self._n_weaker = 0
+            self.n_reacquired += 1
         return model
 
     def update(self, r: np.ndarray) -> np.ndarray:
@@ -293,6 +391,8 @@ def _make_adaptive(cfg: RadarConfig | None, geometry: MountGeometry | None, **kw
     margin = float(kw.pop("range_margin_m", 0.02))  # type: ignore[arg-type]
     leak = float(kw.pop("leakage_range_m", LEAKAGE_RANGE_M))  # type: ignore[arg-type]
     window = container_range_window_m(geometry, margin, leak)
+    if geometry.container_height_m is not None and "rim_range_m" not in kw:
+        kw["rim_range_m"] = container_range_window_m(geometry, 0.0, leak)[0]
     bg = kw.pop("background", None)
     if bg is not None:  # an empty-scene seed, its bottom echo removed as for "background"
         gate = float(kw.pop("bottom_gate_m", 0.02))  # type: ignore[arg-type]
@@ -320,7 +420,8 @@ def make_clutter(
 
     ``"none"``: no arguments. ``"background"``: ``background=`` [rx, samples] empty-scene r (with ``cfg`` and
     ``geometry`` the bottom echo is removed from it, option ``bottom_gate_m``). ``"adaptive"``:
-    ``cfg`` and ``geometry`` (search window = the container's range window), options ``alpha``, ``gate_m``,
+    ``cfg`` and ``geometry`` (search window = the container's range window, rim range from the geometry),
+    options ``alpha``, ``gate_m``, ``rim_guard_m``,
     ``range_margin_m``, ``leakage_range_m``, ``background`` (an empty-scene seed: its bottom echo is removed
     as for ``"background"``, then the filter starts converged instead of from zeros). ``"first-frames"``: ``n_frames``.
     """

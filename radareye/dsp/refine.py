@@ -145,23 +145,48 @@ def refine_range_ml(
     f = np.asarray(freqs_hz, dtype=np.float64)
     fc = f - f.mean()
     w = -4.0 * np.pi * fc / C_M_PER_S  # d(phase)/dR of the centred kernel [rad/m]
+    v = np.stack([np.ones_like(w), 1j * w, -(w**2)], axis=1)  # [K, 3]: X, dX/dR, d2X/dR2 kernels
     r = float(range0_m)
     step_max = C_M_PER_S / (2.0 * (f[-1] - f[0])) / 2.0
     for _ in range(n_iter):
         e = np.exp(-4j * np.pi * fc * r / C_M_PER_S)
-        xe = x * e[None, :]
-        s0 = xe.sum(axis=1)
-        s1 = (xe * (1j * w)[None, :]).sum(axis=1)
-        s2 = (xe * (-(w**2))[None, :]).sum(axis=1)
+        s = x @ (e[:, None] * v)  # [rx, 3]
+        s0, s1, s2 = s[:, 0], s[:, 1], s[:, 2]
         g = 2.0 * float(np.real(np.vdot(s0, s1)))  # dJ/dR
         h = 2.0 * float(np.real(np.vdot(s1, s1) + np.vdot(s0, s2)))  # d2J/dR2
         if h >= 0.0:  # not in a peak's concave region: gradient step of bounded size
             step = math.copysign(step_max / 4.0, g) if g != 0.0 else 0.0
         else:
             step = -g / h
-        step = float(np.clip(step, -step_max, step_max))
+        step = min(max(step, -step_max), step_max)
         r += step
         if abs(step) < 1e-9:
+            break
+    return r
+
+
+def refine_range_ml_rows(
+    x: np.ndarray, freqs_hz: np.ndarray, range0_m: np.ndarray | float, n_iter: int = 4
+) -> np.ndarray:
+    """:func:`refine_range_ml` for each row of x [rx, samples] separately (each antenna its own range),
+    vectorized: float64 [rx] ranges [m] from ``range0_m`` (scalar or [rx])."""
+    x = _as_2d(x).astype(np.complex128)
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    fc = f - f.mean()
+    w = -4.0 * np.pi * fc / C_M_PER_S
+    r = np.broadcast_to(np.asarray(range0_m, dtype=np.float64), (x.shape[0],)).copy()
+    step_max = C_M_PER_S / (2.0 * (f[-1] - f[0])) / 2.0
+    for _ in range(n_iter):
+        xe = x * np.exp(-4j * np.pi * fc[None, :] * r[:, None] / C_M_PER_S)
+        s0 = xe.sum(axis=1)
+        s1 = xe @ (1j * w)
+        s2 = xe @ (-(w**2))
+        g = 2.0 * np.real(np.conj(s0) * s1)
+        h = 2.0 * np.real(np.conj(s1) * s1 + np.conj(s0) * s2)
+        step = np.where(h < 0.0, -g / np.where(h < 0.0, h, -1.0), np.sign(g) * step_max / 4.0)
+        step = np.clip(step, -step_max, step_max)
+        r += step
+        if np.max(np.abs(step)) < 1e-9:
             break
     return r
 
