@@ -105,6 +105,21 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
     return written
 
 
+def _legend_above(ax: Any, title: str, ncol: int = 3, **kw: Any) -> None:
+    """Legend in rows above the axes, as wide as the axes, and the title above the figure."""
+    ax.legend(
+        ncol=ncol,
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.02, 1.0, 0.1),
+        mode="expand",
+        frameon=False,
+        borderaxespad=0.0,
+        handlelength=1.5,
+        **kw,
+    )
+    ax.figure.suptitle(title, fontsize=8)
+
+
 class _Skip(Exception):
     """A figure without data in this results folder."""
 
@@ -171,7 +186,7 @@ def _fig3(plt: Any, res: Path, summary: dict) -> list:
     fig, ax = plt.subplots(figsize=(COLUMN_WIDTH_IN, 2.3), constrained_layout=True)
     im = ax.pcolormesh(time_s, rng_cm, prof_db.T, shading="nearest", cmap="magma", vmin=-30, vmax=0)
     truth_r = (float(d["radar_height_m"]) - d["truth_level_cm"] / 100.0) * 100.0
-    ax.plot(time_s, truth_r, color="w", ls="--", lw=0.9, label="truth")
+    ax.plot(time_s, truth_r, color="#00e5ff", ls="--", lw=0.9, label="truth", zorder=4)
     for name, style in (("peak", dict(ls="none", marker=".", ms=1.5)), ("physics", dict(ls="-", lw=1.0))):
         k = _tracker_index(d, name)
         if k is None:
@@ -183,10 +198,9 @@ def _fig3(plt: Any, res: Path, summary: dict) -> list:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("one-way range [cm]")
     ax.set_ylim(rng_cm[-1], rng_cm[0])
-    ax.legend(loc="lower left", framealpha=0.6, markerscale=4)
     cb = fig.colorbar(im, ax=ax, pad=0.02)
     cb.set_label("power re. frame max [dB]")
-    ax.set_title(f"spectrum evolution, {t['scenario']} seed {t['seed']}")
+    _legend_above(ax, f"spectrum evolution, {t['scenario']} seed {t['seed']}", markerscale=4)
     return [("fig3_evolution", fig)]
 
 
@@ -239,8 +253,7 @@ def _fig5(plt: Any, res: Path, summary: dict) -> list:
     pad = 0.05 * (hi - lo + 1e-9)
     ax.plot([lo - pad, hi + pad], [lo - pad, hi + pad], color="k", lw=0.6, ls=":", label="ideal")
     ax.set_ylabel("estimated level [cm]")
-    ax.legend(ncol=3, loc="upper left", frameon=False)
-    ax.set_title("incremental filling (static), median and 5-95 % of frames")
+    _legend_above(ax, "incremental filling (static): median, 5-95 % of frames", ncol=4)
     ax2.set_yscale("log")
     ax2.set_xlabel("true level [cm]")
     ax2.set_ylabel("|median error| [mm]")
@@ -265,7 +278,7 @@ def _fig6a(plt: Any, res: Path, summary: dict) -> list:
         constrained_layout=True,
     )
     time_s = d["time_s"]
-    ax.plot(time_s, d["truth_level_cm"], color="k", lw=1.6, label="truth", zorder=1)
+    ax.plot(time_s, d["truth_level_cm"], color="k", lw=1.0, ls="--", label="truth", zorder=3)
     for k, name in enumerate(names):
         e = d["est_level_cm"][k]
         if not np.isfinite(e).any():
@@ -277,8 +290,7 @@ def _fig6a(plt: Any, res: Path, summary: dict) -> list:
     span = truth.max() - truth.min()
     ax.set_ylim(truth.min() - 0.3 * span - 0.5, truth.max() + 0.3 * span + 0.5)
     ax.set_ylabel("level [cm]")
-    ax.legend(ncol=3, loc="upper left", frameon=False)
-    ax.set_title(f"pouring, {t['scenario']} seed {t['seed']}")
+    _legend_above(ax, f"pouring, {t['scenario']} seed {t['seed']}", ncol=4)
     ax2.set_yscale("log")
     ax2.set_ylim(1e-3, 20)
     ax2.axhline(2.0, color="0.4", lw=0.6, ls=":")
@@ -394,10 +406,10 @@ def _sweeps(plt: Any, res: Path, summary: dict) -> list:
         ax.set_yscale("log")
         if not numeric:
             ax.set_xticks(list(range(len(cases))), cases)
+            ax.set_xlim(-0.5, len(cases) - 0.5)
         ax.set_xlabel(g.get("label") or g.get("param") or gname)
         ax.set_ylabel("level error [cm]")
-        ax.set_title(f"sweep {gname}: median (solid), p95 (dotted)")
-        ax.legend(ncol=3, loc="best", frameon=False)
+        _legend_above(ax, f"sweep {gname}: median (solid), p95 (dotted)", ncol=4)
         made.append((f"sweep_{gname}", fig))
     if not made:
         raise _Skip("sweep groups have no successful trials")

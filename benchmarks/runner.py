@@ -1,7 +1,8 @@
 """Run a suite's trials on an executor and save tidy results with provenance.
 
 One trial (:func:`run_trial`) streams frames in memory: ``sim.scene.PourScene(scenario, seed)`` ->
-``sim.echo`` synthesizer (noise from ``numpy.random.default_rng([seed, 1])``) -> one
+``sim.echo`` synthesizer (fading and noise from the generator :class:`sim.source.SimSource` uses for the
+same seed, so a trial without overrides sees exactly the frames of ``radareye track --source sim``) -> one
 :class:`radareye.pipeline.Pipeline` per tracker, all fed the same frames. Nothing is written by a trial: it
 returns a :class:`TrialResult` holding its per-tracker metric rows and the arrays the figures need, so the
 same function runs in a local process pool, on a Dask cluster whose workers share no file system with the
@@ -124,31 +125,41 @@ def run_trial(spec: TrialSpec) -> TrialResult:
 
 
 def _radar_config(scenario: Any) -> Any:
-    """The waveform of a scenario: the simulator's own choice when it offers one, else the default .cfg."""
-    try:
-        from sim.source import scenario_config  # type: ignore[attr-defined]
-
-        return scenario_config(scenario)
-    except ImportError:
-        pass
+    """The waveform of a trial: the default .cfg, as :class:`sim.source.SimSource` uses (the scenarios'
+    frame rate is the waveform's 50 Hz)."""
     from radareye.config import default_config
 
     return default_config()
 
 
 def _geometry(scenario: Any, over: dict[str, Any]) -> Any:
+    """The mount the pipeline is told about: the same fields as the simulator's scene.json
+    (:class:`sim.source.SimSource` ``metadata``), so a trial equals ``radareye track --source sim``; a suite's
+    ``geometry:`` overrides replace fields (e.g. to model a mis-measured radar height)."""
     from radareye.dsp.types import MountGeometry
 
-    fields = {
+    fields: dict[str, Any] = {
         "radar_height_m": float(scenario.radar_height_m),
         "container_radius_m": float(scenario.container_radius_m),
     }
-    for name in ("container_height_m", "lateral_offset_m", "tilt_rad"):
-        v = getattr(scenario, name, None)
-        if v is not None:
-            fields[name] = float(v)
+    target = getattr(scenario, "target", None)
+    radar = getattr(scenario, "radar", None)
+    if target is not None:
+        fields["container_height_m"] = float(target.inner_height_m)
+    if radar is not None:
+        fields["lateral_offset_m"] = float(math.hypot(radar.offset_x_m, radar.offset_y_m))
+        fields["tilt_rad"] = math.radians(radar.tilt_deg)
     fields.update(over)
     return MountGeometry(**fields)
+
+
+def _synth_rng(seed: int) -> np.random.Generator:
+    """The synthesizer's generator: the same stream :class:`sim.source.SimSource` uses for ``seed``."""
+    try:
+        from sim.source import SYNTH_STREAM
+    except ImportError:
+        SYNTH_STREAM = 0x5EED
+    return np.random.default_rng([seed, SYNTH_STREAM])
 
 
 def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
@@ -193,7 +204,7 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
 
     make_adc = _frame_maker(synth, spec.overrides_for("trial").get("interferer_gain_db"))
     scene = PourScene(scenario, seed=spec.seed)
-    rng = np.random.default_rng([spec.seed, 1])
+    rng = _synth_rng(spec.seed)
     time_s: list[float] = []
     truth: list[tuple[float, float, bool]] = []
     est = {key: [[] for _ in range(n_trk)] for key in ("level", "range", "conf", "lat")}

@@ -246,3 +246,71 @@ def test_nan_metrics_are_empty_csv_fields(tmp_path) -> None:
     assert all(r["median_err_pouring_cm"] == "" for r in static)  # no pouring frames: NaN -> empty
     assert not any(v.lower() == "nan" for r in rows for v in r.values())
     assert math.isfinite(tracking_metrics(np.zeros(2), np.zeros(2), np.arange(2.0))["median_err_cm"])
+
+
+REAL = """
+name = "real"
+trackers = ["physics", "peak"]
+seeds = 1
+base_seed = 31
+
+[[group]]
+name = "static"
+role = "static-fill"
+scenario = "static-fill-v1"
+n_frames = 8
+param = "scenario:static.level_m"
+values = [0.03]
+
+[[group]]
+name = "pour"
+role = "pour"
+scenario = "pour-basic-v1"
+n_frames = 12
+save_spectra = true
+"""
+
+
+def test_real_trial_equals_the_sim_source_through_the_pipeline() -> None:
+    """A trial without overrides sees exactly the frames of ``radareye track --source sim`` (SimSource)."""
+    from benchmarks.runner import run_trial
+    from radareye.dsp.types import MountGeometry
+    from radareye.pipeline import Pipeline
+    from sim.source import SimSource
+
+    spec = parse_suite(REAL, "real.toml").trials()[1]
+    res = run_trial(spec)
+    assert res.status == "ok", res.error
+    src = SimSource("pour-basic-v1", seed=31, frames=12)
+    md = src.metadata
+    geometry = MountGeometry(
+        md["radar_height_m"], md["container_radius_m"], md["container_height_m"], md["lateral_offset_m"], md["tilt_rad"]
+    )
+    pipe = Pipeline(src.config, geometry, tracker="peak")
+    levels = [pipe.process(f).level_cm for f in src]
+    np.testing.assert_array_equal(res.data["est_level_cm"][1], np.asarray(levels))
+    np.testing.assert_allclose(res.data["truth_level_cm"], [t.level_cm for t in src.truth])
+    assert res.data["profile"].shape == (12, res.data["grid_ranges_m"].shape[0])
+    assert res.data["spectra"].shape[0] == 2
+
+
+@pytest.mark.slow
+def test_real_trials_match_across_executors(tmp_path) -> None:
+    distributed = pytest.importorskip("distributed")
+    suite = parse_suite(REAL, "real.toml")
+    run_suite(suite, tmp_path / "a", executor="local:2", progress_stream=io.StringIO())
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, protocol="tcp://", host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        port = cluster.scheduler_address.rsplit(":", 1)[1]
+        run_suite(suite, tmp_path / "b", executor=f"dask://127.0.0.1:{port}", progress_stream=io.StringIO())
+    sa, rows_a = load_results(tmp_path / "a")
+    sb, rows_b = load_results(tmp_path / "b")
+    assert sa["n_failed"] == 0, sa["trials"]
+    assert _strip(rows_a) == _strip(rows_b)
+    for t in sa["trials"]:
+        with np.load(tmp_path / "a" / "trials" / f"{t['trial_id']}.npz") as za:
+            with np.load(tmp_path / "b" / "trials" / f"{t['trial_id']}.npz") as zb:
+                for k in za.files:
+                    if k != "latency_ms":
+                        np.testing.assert_array_equal(za[k], zb[k], err_msg=k)
