@@ -33,9 +33,10 @@ def echo(cfg, range_m, angle_rad=0.0, amp=1.0):
     return amp * np.exp(2j * np.pi * f * (2 * range_m / C - m * d * math.sin(angle_rad) / C))
 
 
-def scene(cfg):
-    """Frames of r [rx, samples]: (r, surface echo alone, empty-scene background)."""
-    static = echo(cfg, 0.04, 0.0, 5.0) + echo(cfg, 0.20, 0.15, 0.3 * 1j) + echo(cfg, 0.45, 0.3, 1.0)
+def scene(cfg, rim_amp=0.3):
+    """Frames of r [rx, samples]: (r, surface echo alone, empty-scene background). Static: TX->RX leakage
+    at 4 cm (strong), the rim at 20 cm (slightly off axis), the table outside at 45 cm."""
+    static = echo(cfg, 0.04, 0.0, 5.0) + echo(cfg, 0.20, 0.15, rim_amp * 1j) + echo(cfg, 0.45, 0.3, 1.0)
     bottom = echo(cfg, 0.30, 0.0, 0.8)  # the empty container's bottom, hidden once liquid covers it
     rng = np.random.default_rng(11)
     frames = []
@@ -93,6 +94,17 @@ def test_adaptive_seeded_with_empty_scene_is_clean_from_the_first_frame(cfg):
     outs = [flt.update(r) for r, _ in frames]
     ghosts = [ghost_at_old_level(cfg, outs[t], frames[t][1]) for t in (0, T_POUR - 1, T_POUR + 30, N_FRAMES - 1)]
     assert max(ghosts) < 0.05, ghosts
+
+
+def test_adaptive_with_a_rim_stronger_than_the_surface(cfg):
+    # The rim outshines the surface: acquisition must not take the rim for the surface (it would put the
+    # surface into the background and leave a full ghost once it moves).
+    frames, _ = scene(cfg, rim_amp=2.0)
+    flt = make_clutter("adaptive", cfg, GEO)
+    outs = [flt.update(r) for r, _ in frames]
+    assert abs(flt.surface_range_m - R_NEW) < 1e-3
+    assert ghost_at_old_level(cfg, outs[-1], frames[-1][1]) < 0.05
+    assert ghost_at_old_level(cfg, outs[T_POUR - 1], frames[T_POUR - 1][1]) < 0.05
 
 
 def test_registry_and_errors(cfg):

@@ -10,6 +10,7 @@ import pytest
 from radareye.dsp.geometry import (
     container_range_window_m,
     level_cm_from_range,
+    level_estimate,
     level_m_from_range,
     opening_angle_window_rad,
     range_m_from_level,
@@ -52,3 +53,11 @@ def test_bad_geometry_is_reported():
         container_range_window_m(MountGeometry(radar_height_m=-1.0))
     with pytest.raises(RadarEyeError, match="container_height_m"):
         opening_angle_window_rad(MountGeometry(radar_height_m=0.2, container_height_m=0.3))
+
+
+def test_level_estimate_carries_bin_and_confidence():
+    g = MountGeometry(radar_height_m=0.30)
+    est = level_estimate(0.2626, g, bin=(3, 17), confidence=0.8)
+    assert est.level_cm == pytest.approx(3.74) and est.bin == (3, 17) and est.confidence == 0.8
+    assert est.range_m == pytest.approx(0.2626) and est.valid
+    assert not level_estimate(math.nan, g, bin=(1, 2)).valid

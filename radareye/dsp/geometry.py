@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from radareye.dsp.types import MountGeometry
+from radareye.estimate import LevelEstimate
 
 #: Default extent of the TX->RX leakage / LOS region excluded from the grid [m, one-way range]: the on-chip
 #: leakage and antenna coupling of the IWR6843 sit within a few centimetres.
@@ -61,6 +62,22 @@ def range_m_from_level(level_m: float | np.ndarray, geometry: MountGeometry) -> 
     """One-way range [m] of the specular surface echo for a liquid ``level_m`` [m] above the bottom."""
     out = geometry.radar_height_m - np.asarray(level_m, dtype=np.float64)
     return float(out) if np.ndim(out) == 0 else out
+
+
+def level_estimate(
+    range_m: float,
+    geometry: MountGeometry,
+    bin: tuple[int, int] = (-1, -1),
+    confidence: float = 0.0,
+    angle_rad: float | None = None,
+) -> LevelEstimate:
+    """A :class:`LevelEstimate` for a surface echo at one-way ``range_m`` [m] found at spectrum cell ``bin``
+    (angle index, range index) with ``confidence`` (0..1); NaN range gives ``LevelEstimate.none()``-like
+    output that still carries the bin and confidence."""
+    if not math.isfinite(range_m):
+        return LevelEstimate(math.nan, bin=bin, confidence=float(confidence))
+    level_cm = float(level_cm_from_range(float(range_m), geometry, angle_rad))
+    return LevelEstimate(level_cm, bin=(int(bin[0]), int(bin[1])), confidence=float(confidence), range_m=float(range_m))
 
 
 def surface_angle_rad(geometry: MountGeometry) -> float:
