@@ -39,17 +39,21 @@ Terms (``label``) and their sources:
 - ``table``: the table top outside the container's shadow on it: physical optics of a plane with a hole,
   i.e. the edge ring at the shadow radius with a positive sign (same integration by parts as above).
 - ``gripper``, ``source_wall``, ``source_bottom``: faceted reflectors whose strength follows their
-  orientation. Rectangular faces: PO far field ``Gamma A cos(theta) / (4 pi R^2) sinc(k a u_a) sinc(k b u_b)``
-  (flat-plate RCS ``4 pi A^2 / lambda^2`` at normal incidence); discs: the Airy factor ``2 J1(x)/x``,
-  ``x = 2 k r sin(theta)``; the cylindrical wall: ``sigma = 2 pi r L^2 / lambda cos(psi) sinc^2(k L sin psi)``.
-  Near the radar the far-field plate formula exceeds the mirror limit ``Gamma lambda / (4 pi 2R)`` (a 4 cm
-  plate at 15 cm is ~1 Fresnel zone), so each facet is capped smoothly:
-  ``a = a_ff / sqrt(1 + |a_ff / a_mirror|^2)`` (an interpolation between the two exact limits, not a
-  Fresnel integral). Specular flashes follow: a 6 x 12 cm metal palm face-on at 12-16 cm gives
-  ``a ~ lambda / (8 pi R) ~ 1e-3``, 6-10 dB above the water surface at 25-30 cm (``~5e-4`` with
-  ``|Gamma| = 0.69``), and drops by > 15 dB once it turns 10 deg away; the PP source cup's wall
-  (``|Gamma| ~ 0.3`` as a 2 mm slab) flashes to ~0.5-1x the surface when its axis is broadside to the radar.
-  That is the regime the paper reports (gripper/source returns exceeding the surface during the pour).
+  orientation. Flat faces near specular use the Fresnel-approximation PO integral about the foot of the
+  perpendicular from the radar (``a = Gamma lambda / (4 pi 2h) F(nu_a) F(nu_b)``, Fresnel integrals over the
+  face's extent; tested against a brute-force Kirchhoff integral: within 10 % near specular, 3 dB at 25 deg
+  tilt): a face near the radar is a mirror while the specular point lies on it, and its echo collapses
+  once that point leaves the face -- the specular flash. Oblique faces use the far-field plate
+  ``Gamma A cos(theta) / (4 pi R^2) sinc(k a u_a) sinc(k b u_b)`` (discs ``2 J1(x)/x``) capped smoothly by the
+  mirror limit ``Gamma lambda / (4 pi 2R)``; the cylindrical wall of the source cup
+  ``sigma = 2 pi r L^2 / lambda cos(psi) sinc^2(k L sin psi)`` with the same cap.
+  Sizes: a metal palm face (6 x 6 cm or larger) facing the radar at 12-16 cm returns ``~lambda / (8 pi R)
+  ~ 1e-3`` to ``2e-3`` (Fresnel ripple), 6-10 dB above a smooth water surface at 25-30 cm (``~5e-4`` with
+  ``|Gamma| = 0.69``) and 15-30 dB above it while the pour roughens the surface; turned 25 deg away it is
+  20 dB down. The PP source cup (a 2 mm slab, ``|Gamma| ~ 0.3``) flashes to about the surface echo when its
+  bottom or wall faces the radar. That is the regime the paper reports (gripper/source returns exceeding
+  the surface during the pour). In a given scenario the ISK pattern decides how much of it shows: 55-65 deg
+  off boresight (pour-basic-v1's gripper) costs 12-20 dB two-way.
 - ``stream``: the falling column, ``stream_points`` scatterers along it, each with mean cross-section
   ``|Gamma_w|^2 pi r^2`` (the disturbed column seen end-on; an order-of-magnitude assumption, ~30 dB below
   the surface) and Rayleigh fading redrawn every frame (the column's shape decorrelates in 20 ms at
@@ -71,7 +75,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy.special import j1
+from scipy.special import fresnel, j1
 
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S, G_M_PER_S2
@@ -112,6 +116,14 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _sinc(x: np.ndarray) -> np.ndarray:
     """sin(x) / x (unnormalised)."""
     return np.sinc(x / math.pi)
+
+
+def _fresnel_factor(nu1: np.ndarray, nu2: np.ndarray) -> np.ndarray:
+    """Normalised 1-D Fresnel-zone integral ``[C(nu) - j S(nu)]_{nu1}^{nu2} / (1 - j)`` (1 for an infinite
+    interval): the share of the mirror field an interval of the plane contributes."""
+    s1, c1 = fresnel(nu1)
+    s2, c2 = fresnel(nu2)
+    return ((c2 - c1) - 1j * (s2 - s1)) / (1.0 - 1j)
 
 
 def _airy(x: np.ndarray) -> np.ndarray:
@@ -287,21 +299,62 @@ class AnalyticSynthesizer:
         paths.add(2.0 * r, np.asarray(unit_amp) / (r * r), pts, 0.0, label)
 
     def _facets_mono(self, r0, centres, normals, t1, t2, len1, len2, gammas, shape):
-        """Monostatic PO amplitude of facets (rect or disc), near-field capped. Returns (R, amp)."""
-        r, u = _unit(centres - r0)
-        cos_t = -np.einsum("ij,ij->i", normals, u)
-        vis = cos_t > 0
-        area = np.where(shape == 0, len1 * len2, math.pi * (0.5 * len1) ** 2)
-        ua = np.einsum("ij,ij->i", u, t1)
-        ub = np.einsum("ij,ij->i", u, t2)
-        pat_rect = _sinc(self.k * len1 * ua) * _sinc(self.k * len2 * ub)
-        sin_t = np.sqrt(np.clip(1.0 - cos_t**2, 0.0, 1.0))
-        pat_disc = _airy(2.0 * self.k * (0.5 * len1) * sin_t)
-        pat = np.where(shape == 0, pat_rect, pat_disc)
-        a_ff = gammas * area * np.abs(cos_t) * pat / (_FOUR_PI * r * r)
-        a_m = np.abs(gammas) * self.wavelength_m / (_FOUR_PI * 2.0 * r)
-        amp = np.where(vis, a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2), 0.0)
-        return r, amp
+        """Monostatic PO of flat facets (rectangles; discs as the square of equal area near the radar).
+
+        Near specular (the foot of the perpendicular from the radar within ``0.5 h`` of the facet centre):
+        the Fresnel-approximation PO integral, exact to second order in the in-plane distance from the foot,
+        ``a = Gamma lambda / (4 pi 2h) F(nu_a) F(nu_b)``, ``F = [C - jS]_{nu1}^{nu2} / (1 - j)``,
+        ``nu = x sqrt(2k / (pi h))`` (the mirror limit for a large facet, the far-field plate for a small one;
+        the specular point leaving the facet as it turns is what makes the flash). The path is placed at
+        the facet point nearest the foot, its centre-frequency phase kept. Otherwise (oblique): the far-field
+        plate ``Gamma A cos / (4 pi R^2) sinc sinc`` (discs: ``2 J1(x)/x``) at the facet centre, capped by
+        the mirror limit. Returns (round-trip length [F], amplitude [F], arrival points [F, 3]).
+        """
+        d = r0 - centres
+        h = np.einsum("ij,ij->i", normals, d)  # radar's height above each facet plane (> 0: in front)
+        vis = h > 1e-4
+        r, u = _unit(-d)
+        cos_t = np.clip(h / r, 0.0, 1.0)
+        is_disc = shape == 1
+        side_a = np.where(is_disc, math.sqrt(math.pi) * 0.5 * len1, len1)  # equal-area square for discs
+        side_b = np.where(is_disc, math.sqrt(math.pi) * 0.5 * len1, len2)
+        foot_rel = -d + h[:, None] * normals  # foot - centre, in the facet plane
+        xf = np.einsum("ij,ij->i", foot_rel, t1)
+        yf = np.einsum("ij,ij->i", foot_rel, t2)
+        hs = np.maximum(h, 1e-4)
+        near = vis & (np.hypot(xf, yf) < 0.5 * hs)
+        out_len = 2.0 * r
+        pts = centres.copy()
+        amp = np.zeros(len(h), dtype=np.complex128)
+        if near.any():
+            hn = hs[near]
+            scale = np.sqrt(2.0 * self.k / (math.pi * hn))
+            fa = _fresnel_factor((-0.5 * side_a[near] - xf[near]) * scale, (0.5 * side_a[near] - xf[near]) * scale)
+            fb = _fresnel_factor((-0.5 * side_b[near] - yf[near]) * scale, (0.5 * side_b[near] - yf[near]) * scale)
+            xc = np.clip(xf[near], -0.5 * side_a[near], 0.5 * side_a[near])
+            yc = np.clip(yf[near], -0.5 * side_b[near], 0.5 * side_b[near])
+            p_near = centres[near] + xc[:, None] * t1[near] + yc[:, None] * t2[near]
+            d_near = np.sqrt(np.einsum("ij,ij->i", p_near - r0, p_near - r0))
+            mirror = gammas[near] * self.wavelength_m / (_FOUR_PI * 2.0 * hn)
+            amp[near] = mirror * fa * fb * np.exp(2j * self.k * (d_near - hn))
+            out_len[near] = 2.0 * d_near
+            pts[near] = p_near
+        far = vis & ~near
+        if far.any():
+            area = np.where(is_disc, math.pi * (0.5 * len1) ** 2, len1 * len2)[far]
+            ua = np.einsum("ij,ij->i", u[far], t1[far])
+            ub = np.einsum("ij,ij->i", u[far], t2[far])
+            sin_t = np.sqrt(np.clip(1.0 - cos_t[far] ** 2, 0.0, 1.0))
+            pat = np.where(
+                is_disc[far],
+                _airy(self.k * len1[far] * sin_t),
+                _sinc(self.k * len1[far] * ua) * _sinc(self.k * len2[far] * ub),
+            )
+            rr = r[far]
+            a_ff = gammas[far] * area * cos_t[far] * pat / (_FOUR_PI * rr * rr)
+            a_m = np.abs(gammas[far]) * self.wavelength_m / (_FOUR_PI * 2.0 * rr)
+            amp[far] = a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2)
+        return out_len, amp, pts
 
     # ---- the scene --------------------------------------------------------------------------------------
     def _static(self, paths: _Paths, state: SceneState) -> None:
@@ -484,14 +537,14 @@ class AnalyticSynthesizer:
             len2 = np.concatenate(l2)
             gammas = np.concatenate(fg).astype(np.complex128)
             shape = np.concatenate(fs)
-            rf, af = self._facets_mono(r0, centres, normals, t1, t2, len1, len2, gammas, shape)
+            lf, af, pf = self._facets_mono(r0, centres, normals, t1, t2, len1, len2, gammas, shape)
             labels = np.array(flab, dtype=object)
             keep = np.abs(af) > self.min_amplitude
             if keep.any():
                 for lab in ("gripper", "source_bottom"):
                     sel = keep & (labels == lab)
                     if sel.any():
-                        paths.add(2.0 * rf[sel], af[sel], centres[sel], 0.0, lab)
+                        paths.add(lf[sel], af[sel], pf[sel], 0.0, lab)
             if self.double_bounce and surf is not None:
                 self._double(
                     paths,
