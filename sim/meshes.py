@@ -16,6 +16,8 @@ Geometry (all thin sheets; the ray tracer models each sheet as a slab of ``thick
 - the liquid: a disc filling the container's inner cross-section at ``level_m``, tilted to
   ``surface_normal`` (the disc's rim lies exactly on the inner wall: the intersection ellipse of the tilted
   plane with the cylinder); parked when the level is below :data:`MIN_LEVEL_M`;
+- the liquid left in the source container: its horizontal free surface for ``source_liquid_volume_ml``
+  in the tilted cup (:func:`source_liquid_local_mesh`), of the target's liquid material;
 - gripper boxes: closed boxes (8 vertices, 12 triangles);
 - the table: a square of half size ``table_half_size_m`` at ``table_z_m`` centred under the target.
 
@@ -28,6 +30,7 @@ Meshes are built with ``trimesh`` (imported lazily); :func:`write_ply` writes a 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,6 +153,75 @@ def liquid_local_mesh(container: Container, liquid: Liquid, segments: int) -> tu
     return vertices, faces
 
 
+def source_liquid_local_mesh(
+    container: Container, volume_m3: float, segments: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The horizontal free surface of ``volume_m3`` of liquid in a (tilted) container, in its frame.
+
+    The surface is the world-horizontal plane that leaves ``volume_m3`` below it inside the cylinder
+    (volume from :func:`sim.fluid.column_volume_m3`, the fluid model's closed form, inverted by bisection),
+    clipped by the bottom and the rim planes, its boundary resampled to ``segments`` points by arc length
+    (constant vertex count) and fanned from its centroid: vertices [1 + segments, 3] [m], faces
+    [segments, 3]. ``None`` when there is no surface to draw (no liquid, or the container turned more than
+    ~87 deg from upright).
+    """
+    from sim.fluid import column_volume_m3
+
+    r_m, h_m = container.inner_radius_m, container.inner_height_m
+    up = container.pose.rotation.T @ np.array([0.0, 0.0, 1.0])  # world up in the container frame
+    if volume_m3 <= 1e-9 or up[2] < 0.05:
+        return None
+    s = float(np.hypot(up[0], up[1]))
+    psi = math.atan2(up[1], up[0]) if s > 1e-12 else 0.0
+    tan_tilt = s / float(up[2])
+    # plane z = offset + x' tan_tilt, x' = -(x cos psi + y sin psi): the side away from "up" rises
+    lo, hi = -r_m * tan_tilt, h_m + r_m * tan_tilt
+    capacity = column_volume_m3(r_m, h_m, tan_tilt, hi)
+    target_m3 = min(volume_m3, capacity)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if column_volume_m3(r_m, h_m, tan_tilt, mid) < target_m3:
+            lo = mid
+        else:
+            hi = mid
+    offset = 0.5 * (lo + hi)
+    phi = np.arange(4 * segments) * (2 * np.pi / (4 * segments))
+    x, y = r_m * np.cos(phi), r_m * np.sin(phi)
+    xp = -(x * math.cos(psi) + y * math.sin(psi))
+    poly = np.stack([x, y, offset + tan_tilt * xp], axis=1)
+    poly = _clip_z(_clip_z(poly, 0.0, +1.0), h_m, -1.0)
+    if len(poly) < 3:
+        return None
+    ring = _resample_closed(poly, segments)
+    vertices = np.vstack([ring.mean(axis=0), ring])
+    i = np.arange(segments)
+    faces = np.stack([np.zeros(segments, int), 1 + i, 1 + (i + 1) % segments], axis=1)
+    return vertices, faces
+
+
+def _clip_z(poly: np.ndarray, z0: float, sign: float) -> np.ndarray:
+    """Sutherland-Hodgman: keep the part of the closed polygon [N, 3] with ``sign * (z - z0) >= 0``."""
+    out = []
+    n = len(poly)
+    for k in range(n):
+        a, b = poly[k], poly[(k + 1) % n]
+        da, db = sign * (a[2] - z0), sign * (b[2] - z0)
+        if da >= 0:
+            out.append(a)
+        if (da >= 0) != (db >= 0):
+            out.append(a + (b - a) * (da / (da - db)))
+    return np.array(out).reshape(-1, 3)
+
+
+def _resample_closed(poly: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points equally spaced by arc length along the closed polygon [M, 3]."""
+    closed = np.vstack([poly, poly[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    t = np.arange(n) * (cum[-1] / n)
+    return np.stack([np.interp(t, cum, closed[:, j]) for j in range(3)], axis=1)
+
+
 def box_local_mesh(box: Box) -> tuple[np.ndarray, np.ndarray]:
     """A closed box centred at the origin of its frame: vertices [8, 3] [m], faces [12, 3] (outward)."""
     half = np.asarray(box.half_extents_m, float)
@@ -202,9 +274,10 @@ def _placed(pose: Pose, local_m: np.ndarray, parked: bool) -> np.ndarray:
 def scene_parts(state: SceneState, layout: MeshLayout, source_material: str | None = None) -> list[MeshPart]:
     """All parts of ``state`` in the fixed order and vertex counts of ``layout``.
 
-    Order: ``table``, ``target``, ``liquid``, ``source``, ``gripper0`` .. ``gripper{N-1}``. A missing source
-    container is parked with a default shape and ``source_material`` (default: ``glass``). Raises
-    ``ValueError`` when the state has more gripper boxes than the layout has slots.
+    Order: ``table``, ``target``, ``liquid``, ``source``, ``source_liquid``, ``gripper0`` ..
+    ``gripper{N-1}``. A missing source container is parked with a default shape and ``source_material``
+    (default: ``glass``). Raises ``ValueError`` when the state has more gripper boxes than the layout has
+    slots.
     """
     if len(state.gripper) > layout.num_gripper_slots:
         raise ValueError(
@@ -238,6 +311,25 @@ def scene_parts(state: SceneState, layout: MeshLayout, source_material: str | No
     sv, sf = container_local_mesh(shape, seg)
     parts.append(
         MeshPart("source", "source", _placed(shape.pose, sv, parked), sf, material, shape.wall_thickness_m, parked)
+    )
+
+    surface = None
+    if source is not None:
+        surface = source_liquid_local_mesh(source, state.source_liquid_volume_ml * 1e-6, seg)
+    parked = surface is None
+    if surface is None:  # a parked stand-in with the same vertex count
+        surface = liquid_local_mesh(_PARKED_CONTAINER, Liquid(0.05, "water"), seg)
+    pose = _PARKED_CONTAINER.pose if source is None else source.pose
+    parts.append(
+        MeshPart(
+            "source_liquid",
+            "source_liquid",
+            _placed(pose, surface[0], parked),
+            surface[1],
+            liquid.material,  # the scene state has one liquid: the source holds what the target receives
+            LIQUID_THICKNESS_M,
+            parked,
+        )
     )
 
     for k in range(layout.num_gripper_slots):

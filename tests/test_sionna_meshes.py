@@ -14,6 +14,7 @@ from sim.meshes import (
     container_local_mesh,
     liquid_local_mesh,
     scene_parts,
+    source_liquid_local_mesh,
     write_ply,
 )
 from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
@@ -73,14 +74,15 @@ def test_layout_keeps_parts_and_vertex_counts_and_parks_missing_ones() -> None:
     full = scene_parts(make_state(), layout)
     sparse = scene_parts(make_state(level_m=0.0, source=False, n_boxes=1), layout)
     assert [p.name for p in full] == [p.name for p in sparse]
-    assert [p.name for p in full] == ["table", "target", "liquid", "source", "gripper0", "gripper1", "gripper2"]
+    names = ["table", "target", "liquid", "source", "source_liquid", "gripper0", "gripper1", "gripper2"]
+    assert [p.name for p in full] == names
     for a, b in zip(full, sparse, strict=True):
         assert a.vertices_m.shape == b.vertices_m.shape and np.array_equal(a.faces, b.faces)
     by_name = {p.name: p for p in sparse}
-    for name in ("liquid", "source", "gripper1", "gripper2"):
+    for name in ("liquid", "source", "source_liquid", "gripper1", "gripper2"):
         assert by_name[name].vertices_m[:, 2].max() < PARK_OFFSET_M[2] / 2, name
-    assert all(by_name[n].parked for n in ("liquid", "source", "gripper1", "gripper2"))
-    assert not any(p.parked for p in full[:5]) and not by_name["gripper0"].parked
+    assert all(by_name[n].parked for n in ("liquid", "source", "source_liquid", "gripper1", "gripper2"))
+    assert not any(p.parked for p in full[:7]) and not by_name["gripper0"].parked
     # the present parts stay in the room (within 1 m of the origin)
     for name in ("table", "target", "gripper0"):
         assert np.abs(by_name[name].vertices_m).max() < 1.0, name
@@ -95,7 +97,7 @@ def test_too_many_boxes_for_the_layout_is_a_clear_error() -> None:
 def test_ply_round_trip_through_trimesh(tmp_path) -> None:
     import trimesh
 
-    part = scene_parts(make_state(), MeshLayout(segments=12))[3]
+    part = scene_parts(make_state(), MeshLayout(segments=12))[4]
     path = write_ply(part, tmp_path / "source.ply")
     mesh = trimesh.load(path, process=False)
     np.testing.assert_allclose(mesh.vertices, part.vertices_m, atol=1e-12)
@@ -149,3 +151,37 @@ def test_radio_material_parameters_of_water_match_physics_md() -> None:
     assert sigma == pytest.approx(66.0, rel=0.03)
     eps_r, sigma = radio_material_parameters("aluminium", 61.8e9)
     assert eps_r == 1.0 and sigma == pytest.approx(3.77e7, rel=1e-9)
+
+
+@pytest.mark.parametrize(("tilt_deg", "volume_ml"), [(0.0, 300.0), (35.0, 300.0), (60.0, 150.0), (75.0, 40.0)])
+def test_source_liquid_surface_is_horizontal_and_holds_the_volume(tilt_deg: float, volume_ml: float) -> None:
+    """The free surface in a tilted cup: world-horizontal, inside the cup, and the volume below it (counted
+    on a grid in the cup frame, independent of the closed form used to place it) equals the volume."""
+    rot = rot_y(np.radians(tilt_deg)) @ rot_x_small()
+    cup = Container("cup", Pose(np.array([-0.1, 0.02, 0.12]), rot), 0.04, 0.12, 0.002, "pp")
+    v, f = source_liquid_local_mesh(cup, volume_ml * 1e-6, 32)
+    assert v.shape == (33, 3) and f.shape == (32, 3)
+    world = cup.pose.to_world(v)
+    z_surface = world[:, 2].mean()
+    np.testing.assert_allclose(world[:, 2], z_surface, atol=1e-9)  # horizontal
+    assert np.all(np.hypot(v[:, 0], v[:, 1]) <= 0.04 + 1e-9)
+    assert np.all((v[:, 2] >= -1e-9) & (v[:, 2] <= 0.12 + 1e-9))
+    n = 160
+    g = (np.arange(n) + 0.5) / n
+    x, y, z = np.meshgrid(0.08 * g - 0.04, 0.08 * g - 0.04, 0.12 * g, indexing="ij")
+    inside = x**2 + y**2 <= 0.04**2
+    pts = np.stack([x[inside], y[inside], z[inside]], axis=1)
+    below = cup.pose.to_world(pts)[:, 2] < z_surface
+    volume_m3 = below.sum() * (0.08 / n) * (0.08 / n) * (0.12 / n)
+    assert volume_m3 == pytest.approx(volume_ml * 1e-6, rel=0.01)
+
+
+def rot_x_small() -> np.ndarray:
+    c, s = np.cos(0.1), np.sin(0.1)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def test_no_source_liquid_surface_when_empty_or_upside_down() -> None:
+    cup = Container("cup", Pose(np.zeros(3), rot_y(np.radians(120))), 0.04, 0.12, 0.002, "pp")
+    assert source_liquid_local_mesh(cup, 1e-4, 16) is None
+    assert source_liquid_local_mesh(make_state().source, 0.0, 16) is None

@@ -235,10 +235,11 @@ def test_short_pouring_scene_on_the_cpu(cfg) -> None:
         assert expected <= set(map(str, e.label))
     traced = [lbl[3:].split("+") for lbl in labels if lbl.startswith("rt:")]
     assert any("source" in roles or "gripper" in roles for roles in traced), labels
+    assert any("source_liquid" in roles for roles in traced), labels  # the water left in the tilted cup
     assert not labels & replaced
     # a traced path that touches the container or liquid must turn on the clutter too
     for roles in traced:
-        assert not (set(roles) & {"target", "liquid"}) or set(roles) & {"source", "gripper"}, roles
+        assert not (set(roles) & {"target", "liquid"}) or set(roles) & {"source", "source_liquid", "gripper"}, roles
     assert len(synth.solve_times_s) == len(pick)
 
 

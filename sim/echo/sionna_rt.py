@@ -6,7 +6,8 @@ A radar on the axis of a small round container sees an edge-diffraction caustic:
 gets the on-axis liquid-surface echo wrong (Sionna's water echo came out ~16 dB too strong with edge
 diffraction on, ``../shared/docs/physics.md``). So this synthesizer
 
-- **ray-traces the clutter**: the source container, the gripper boxes and the table (specular reflection,
+- **ray-traces the clutter**: the source container, the liquid left in it (its horizontal free surface,
+  seen through the cup's wall or opening), the gripper boxes and the table (specular reflection,
   refraction through the thin walls, wedge and free-edge diffraction, up to ``max_depth`` interactions),
   including the double bounces radar -> source/gripper -> liquid -> radar. These replace the analytic
   model's ``gripper``, ``source_wall``, ``source_bottom`` and ``double`` terms;
@@ -83,7 +84,7 @@ TRACED_PREFIX = "rt:"
 #: Roles of the target container and its liquid (the analytic model's territory).
 CONTAINER_ROLES = frozenset({"target", "liquid"})
 #: Roles of the clutter the ray tracer owns.
-CLUTTER_ROLES = frozenset({"source", "gripper"})
+CLUTTER_ROLES = frozenset({"source", "source_liquid", "gripper"})
 #: Analytic echo labels replaced by ray-traced paths; every other analytic term (surface, surface_edge,
 #: surface_diffuse, bottom, bottom_edge, table_below, rim, table, stream) is kept.
 REPLACED_ANALYTIC_LABELS = frozenset({"gripper", "source_wall", "source_bottom", "double"})
