@@ -366,6 +366,10 @@ class TargetLiquid:
         with vertical speed ``impact_speed_m_per_s``."""
         rho = self.liquid.density_kg_m3
         self.volume_m3 += inflow_m3
+        capacity = self.area_m2 * self.height_m
+        if self.volume_m3 > capacity:  # overflow over the rim
+            self.spilled_m3 += self.volume_m3 - capacity
+            self.volume_m3 = capacity
         depth = self.mean_level_m
         q = inflow_m3 / dt_s
         force = rho * q * impact_speed_m_per_s  # momentum flux [N]

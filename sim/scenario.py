@@ -29,6 +29,8 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenes" / "scenarios"
 LIQUID_NAMES = ("water", "milk", "juice", "oil")
 CONTAINER_MATERIALS = ("glass", "pet", "pp")
 TILT_PROFILES = ("linear", "smooth")
+#: Least time [s] a pour scenario runs after the retreat ends (duration_s is raised to fit the plan).
+SETTLE_S = 0.3
 
 
 class ScenarioError(ConfigError):
@@ -85,7 +87,10 @@ class PourPlan:
     retreat in ``retreat_s``.
     ``lip_offset_m`` is the horizontal distance of the pouring lip from the target axis (towards the arm),
     ``lip_clearance_m`` the least height of the lip above the target rim, ``body_clearance_m`` the least
-    height of the source and gripper above the rim wherever they are over the target. For a static capture
+    height of the source and gripper above the rim wherever they are over the target. ``fill_level_m`` (optional)
+    asks for a pour that ends at that target level: the scene then lowers the tilt (``max_tilt_deg`` is the
+    most it may use) so that the fluid model, run along the plan, pours the volume the level needs (see
+    :func:`sim.scene.solve_max_tilt_deg`). For a static capture
     (no arm motion, no source) ``static_level_m`` is the fixed level above the target's inner bottom.
     """
 
@@ -102,6 +107,7 @@ class PourPlan:
     lip_clearance_m: float = 0.02
     body_clearance_m: float = 0.015
     static_level_m: float = 0.0
+    fill_level_m: float | None = None
 
     @property
     def tilt_start_s(self) -> float:
@@ -227,6 +233,7 @@ _POUR_KEYS = {
     "lip_offset_m",
     "lip_clearance_m",
     "body_clearance_m",
+    "fill_level_m",
 }
 _ALLOWED = {
     "target": _CONTAINER_KEYS - {"initial_volume_ml"},
@@ -284,6 +291,8 @@ class _Reader:
 
     def positive(self, table: dict[str, Any], key: str, prefix: str, default: Any = ..., zero_ok: bool = False):
         value = self.get(table, key, float, default, prefix)
+        if value is None:
+            return None
         if value < 0 or (value == 0 and not zero_ok):
             raise self.fail(f"{prefix}.{key}", f"must be {'>= 0' if zero_ok else '> 0'}, got {value}")
         return value
@@ -406,13 +415,17 @@ def parse_scenario(raw: dict[str, Any], path: str = "<memory>") -> Scenario:
             lip_offset_m=r.get(p, "lip_offset_m", float, d.lip_offset_m, "pour"),
             lip_clearance_m=r.positive(p, "lip_clearance_m", "pour", d.lip_clearance_m),
             body_clearance_m=r.positive(p, "body_clearance_m", "pour", d.body_clearance_m),
+            fill_level_m=r.positive(p, "fill_level_m", "pour", None),
         )
+        if plan.fill_level_m is not None and plan.fill_level_m > target.inner_height_m:
+            raise r.fail("pour.fill_level_m", f"{plan.fill_level_m} m is above the rim ({target.inner_height_m} m)")
         if plan.max_tilt_deg > 120:
             raise r.fail("pour.max_tilt_deg", f"must be <= 120 deg, got {plan.max_tilt_deg}")
         if abs(plan.lip_offset_m) >= target.inner_radius_m:
             raise r.fail("pour.lip_offset_m", "the lip must be over the target's opening (|offset| < inner radius)")
-        if plan.end_s > duration_s + 1e-9:
-            raise r.fail("duration_s", f"the pour plan ends at {plan.end_s:.2f} s, after the duration {duration_s} s")
+        # a plan that outlasts the duration (e.g. a slower tilt swept by an override) extends the capture to
+        # the end of the retreat plus SETTLE_S, so that a pour is never cut short
+        duration_s = max(duration_s, round(plan.end_s + SETTLE_S, 6))
     if level0 > target.inner_height_m:
         raise r.fail("target.initial_level_m", "above the rim")
     return Scenario(

@@ -14,6 +14,8 @@ mass is not added to the cup (the arm's gravity is compensated anyway).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,7 +25,8 @@ from string import Template
 import numpy as np
 
 from sim.fluid import PourFluid, SourceFlow, TargetLiquid, liquid_props
-from sim.scenario import Scenario, load_scenario
+from sim.fluid import onset_angle_rad as fluid_onset_rad
+from sim.scenario import PourPlan, Scenario, load_scenario
 from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
 
 SCENE_XML = Path(__file__).resolve().parents[1] / "scenes" / "pour_scene.xml"
@@ -64,6 +67,34 @@ def radar_rotation(tilt_deg: float) -> np.ndarray:
     """
     nominal = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
     return nominal @ _rot_x(math.radians(tilt_deg))
+
+
+@functools.lru_cache(maxsize=128)
+def poured_volume_m3(radius_m: float, height_m: float, volume_m3: float, plan: PourPlan, dt_s: float = 0.01) -> float:
+    """Volume [m^3] the fluid model pours when the source follows ``plan``'s tilt exactly (through the return)."""
+    src = SourceFlow(radius_m, height_m, volume_m3)
+    n = int(math.ceil(plan.retreat_start_s / dt_s)) + 1
+    for j in range(n):
+        src.step(dt_s, math.radians(plan.tilt_deg_at(j * dt_s)))
+    return volume_m3 - src.volume_m3
+
+
+def solve_max_tilt_deg(radius_m: float, height_m: float, volume_m3: float, plan: PourPlan, want_m3: float) -> float:
+    """Largest tilt [deg] of ``plan`` (at most its ``max_tilt_deg``) that pours ``want_m3`` (bisection, 0.1 deg).
+
+    Returns ``plan.max_tilt_deg`` when even that pours less than asked.
+    """
+    hi = plan.max_tilt_deg
+    if poured_volume_m3(radius_m, height_m, volume_m3, plan) <= want_m3:
+        return hi
+    lo = 1.0
+    while hi - lo > 0.1:
+        mid = round(0.5 * (lo + hi), 3)
+        if poured_volume_m3(radius_m, height_m, volume_m3, dataclasses.replace(plan, max_tilt_deg=mid)) > want_m3:
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def _min_jerk(u: float) -> float:
@@ -130,6 +161,15 @@ class PourScene:
             radar_rotation(sc.radar.tilt_deg),
         )
         self.liquid = liquid_props(sc.liquid)
+        self._tilt_in_rad: float | None = None
+        #: the pour plan the arm follows: the scenario's, with the tilt solved for ``fill_level_m`` if given
+        self.plan = sc.pour
+        if sc.source is not None and sc.pour.fill_level_m is not None:
+            want = tgt.cross_section_m2 * max(sc.pour.fill_level_m - sc.target_initial_level_m, 0.0)
+            tilt = solve_max_tilt_deg(
+                sc.source.inner_radius_m, sc.source.inner_height_m, sc.source_initial_volume_ml * 1e-6, sc.pour, want
+            )
+            self.plan = dataclasses.replace(sc.pour, max_tilt_deg=tilt)
 
     # ------------------------------------------------------------------------------------------------------
     # Model
@@ -197,20 +237,37 @@ class PourScene:
         cup = np.column_stack([-h[:, 1], -(h[:, 2] + PALM_TO_CUP_M + r_out), h[:, 0] + src.inner_height_m / 2])
         return np.concatenate([*pts, cup], axis=0)
 
+    def lip_x_m(self, tilt_rad: float) -> float:
+        """Planned world x of the lip at a tilt: beside the rim while upright (so the upright cup need not pass
+        over the target under the radar), over the opening (``lip_offset_m`` from the axis) from a few degrees
+        before the liquid reaches the lip; a smoothstep in the tilt between the two."""
+        sc = self.scenario
+        src = sc.source
+        assert src is not None
+        tx = self.layout.target_xy_m[0]
+        pour_x = tx - self.plan.lip_offset_m
+        out_x = tx - (sc.target.inner_radius_m + sc.target.wall_thickness_m + 0.01)
+        if self._tilt_in_rad is None:
+            onset = fluid_onset_rad(src.inner_radius_m, src.inner_height_m, sc.source_initial_volume_ml * 1e-6)
+            self._tilt_in_rad = max(onset - math.radians(8.0), math.radians(5.0))
+        u = min(max(tilt_rad / self._tilt_in_rad, 0.0), 1.0)
+        u = u * u * (3.0 - 2.0 * u)
+        return out_x + (pour_x - out_x) * u
+
     def lip_height_profile(self, tilts_rad: np.ndarray) -> np.ndarray:
         """Least lip height [m, world z] for each tilt so that the cup and fingers stay ``body_clearance_m``
         above the rim wherever they are over the target (and the lip ``lip_clearance_m`` above it)."""
         sc = self.scenario
         src = sc.source
         assert src is not None
-        plan = sc.pour
+        plan = self.plan
         lip_local = np.array([src.inner_radius_m, 0.0, src.inner_height_m])
         pts = self._source_points_local() - lip_local
-        lip_x = self.layout.target_xy_m[0] - plan.lip_offset_m
         reach = sc.target.inner_radius_m + sc.target.wall_thickness_m + 0.01
         need = np.empty(len(tilts_rad))
         for i, th in enumerate(tilts_rad):
             rel = pts @ _rot_y(float(th)).T
+            lip_x = self.lip_x_m(float(th))
             outside = np.maximum(np.hypot(lip_x + rel[:, 0] - self.layout.target_xy_m[0], rel[:, 1]) - reach, 0.0)
             # keep-out: over the opening at least body_clearance above the rim; outside it the allowed height
             # falls off with a slope KEEP_OUT_SLOPE per metre of horizontal distance (continuous in the tilt)
@@ -223,7 +280,7 @@ class PourScene:
         sc = self.scenario
         src = sc.source
         assert src is not None
-        plan = sc.pour
+        plan = self.plan
         grid = np.deg2rad(np.arange(0.0, max(plan.max_tilt_deg, 1.0) + 0.5, 0.5))
         need = self.lip_height_profile(grid)
         w = 8  # +/-4 deg: max filter then moving average (never below the need)
@@ -232,12 +289,11 @@ class PourScene:
         padded = np.pad(maxf, w, mode="edge")
         smooth = np.convolve(padded, np.ones(2 * w + 1) / (2 * w + 1), mode="valid")
         lip_local = np.array([src.inner_radius_m, 0.0, src.inner_height_m])
-        tx, ty = self.layout.target_xy_m
-        lip_x = tx - plan.lip_offset_m
+        ty = self.layout.target_xy_m[1]
 
         def cup_pos(tilt: float) -> np.ndarray:
             z = float(np.interp(tilt, grid, smooth))
-            return np.array([lip_x, ty, z]) - _rot_y(tilt) @ lip_local
+            return np.array([self.lip_x_m(tilt), ty, z]) - _rot_y(tilt) @ lip_local
 
         pre = cup_pos(0.0)
         home = pre + np.array(self.layout.home_offset_m)
@@ -468,5 +524,10 @@ class PourScene:
             source_liquid_volume_ml=fluid.source.volume_m3 * 1e6,
             gripper=boxes,
             stream=Stream(pts, radii),
-            truth=Truth(level_cm=tl.mean_level_m * 100.0, volume_ml=tl.volume_m3 * 1e6, pouring=pouring),
+            truth=Truth(
+                level_cm=tl.mean_level_m * 100.0,
+                volume_ml=tl.volume_m3 * 1e6,
+                pouring=pouring,
+                spilled_ml=tl.spilled_m3 * 1e6,
+            ),
         )

@@ -85,11 +85,13 @@ class Stream:
 
 @dataclass(frozen=True)
 class Truth:
-    """Ground truth of the frame: level [cm] above the inner bottom, volume [ml], pouring flag."""
+    """Ground truth of the frame: level [cm] above the inner bottom, volume [ml], pouring flag; ``spilled_ml``
+    is the volume lost so far (stream landing outside the opening, overflow over the rim)."""
 
     level_cm: float
     volume_ml: float
     pouring: bool
+    spilled_ml: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -299,6 +299,19 @@ def test_stream_impact_roughens_and_the_surface_settles_after_the_pour() -> None
     assert slosh_start > 0
 
 
+def test_overflow_spills_over_the_rim_and_conserves_volume() -> None:
+    tgt = TargetLiquid(0.03, 0.05, 0.0, liquid_props("water"), np.random.default_rng(0))
+    cap = math.pi * 0.03**2 * 0.05
+    total = 0.0
+    for _ in range(1000):
+        tgt.step(0.002, 2e-7, (0.0, 0.0), 1.0)
+        total += 2e-7
+    assert total > cap
+    assert tgt.volume_m3 == pytest.approx(cap, rel=1e-12)
+    assert tgt.volume_m3 + tgt.spilled_m3 == pytest.approx(total, rel=1e-12)
+    assert tgt.mean_level_m == pytest.approx(0.05)
+
+
 def test_bessel_helpers_match_scipy() -> None:
     x = np.linspace(0, 3.9, 40)
     assert np.allclose([fluid._bessel_j0(v) for v in x], special.j0(x), atol=1e-9)

@@ -71,6 +71,13 @@ def test_static_fill_and_overrides() -> None:
     assert load_scenario("pour-basic-v1").pour.max_tilt_deg != 60.0  # the file is not changed
 
 
+def test_a_plan_longer_than_the_duration_extends_it() -> None:
+    sc = load_scenario("pour-basic-v1", overrides={"pour.tilt_s": 8.0})
+    assert sc.pour.end_s == pytest.approx(0.5 + 1.5 + 8.0 + 1.5 + 1.2 + 1.0)
+    assert sc.duration_s == pytest.approx(sc.pour.end_s + 0.3)
+    assert load_scenario("pour-basic-v1").duration_s == 10.0  # a plan that fits keeps the file's duration
+
+
 def test_unknown_id_names_the_known_ones() -> None:
     with pytest.raises(ScenarioError, match="unknown scenario 'pour-nope-v1'.*pour-basic-v1") as exc:
         load_scenario("pour-nope-v1")
@@ -93,8 +100,8 @@ BASE = (Path(__file__).resolve().parents[1] / "scenes" / "scenarios" / "pour-bas
         (("inner_radius_m = 0.04\n", ""), "target.inner_radius_m", "missing key"),
         (('material = "glass"', 'material = "diamond"'), "target.material", "unknown value 'diamond'"),
         (("duration_s = 10.0", 'duration_s = "ten"'), "duration_s", "expected a number"),
-        (("duration_s = 10.0", "duration_s = 5.0"), "duration_s", "pour plan ends"),
-        (("max_tilt_deg = 78.0", "max_tilt_deg = -3.0"), "pour.max_tilt_deg", "must be > 0"),
+        (("max_tilt_deg = 85.0", "max_tilt_deg = -3.0"), "pour.max_tilt_deg", "must be > 0"),
+        (("fill_level_m = 0.074", "fill_level_m = 0.2"), "pour.fill_level_m", "above the rim"),
         (("lip_offset_m = 0.025", "lip_offset_m = 0.2"), "pour.lip_offset_m", "over the target's opening"),
         (("height_m = 0.30", "height_m = 0.05"), "radar.height_m", "above the rim"),
         (('name = "water"', 'name = "mercury"'), "liquid.name", "unknown value 'mercury'"),

@@ -3,6 +3,7 @@ the controller tracking the plan, determinism, frame timing, static scenes and t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -89,6 +90,51 @@ def test_lip_is_above_the_rim_and_nothing_enters_the_target(sid: str) -> None:
     assert scene.min_lip_clearance_m > 0.0
 
 
+@pytest.mark.parametrize(
+    "overrides",
+    [{"target.inner_radius_m": 0.03}, {"target.inner_height_m": 0.12, "radar.height_m": 0.25}, {"pour.tilt_s": 8.0}],
+)
+def test_swept_scenarios_conserve_volume_with_spill_and_stay_clear(overrides: dict) -> None:
+    scene = PourScene(load_scenario("pour-basic-v1", overrides=overrides), seed=0)
+    states = list(scene.states())
+    first, last = states[0], states[-1]
+    out = first.source_liquid_volume_ml - last.source_liquid_volume_ml
+    assert last.truth.volume_ml + last.truth.spilled_ml == pytest.approx(out, rel=1e-3)
+    cap = math.pi * scene.target.inner_radius_m**2 * scene.target.inner_height_m * 1e6
+    assert last.truth.volume_ml <= cap * (1 + 1e-12)
+    assert last.truth.spilled_ml == 0.0
+    assert last.truth.level_cm == pytest.approx(7.4, abs=0.2)  # the tilt is solved for fill_level_m
+    assert scene.contacts_with_target == 0 and scene.min_lip_clearance_m > 0
+    # nothing of the source or the gripper comes within 3 cm of the radar
+    for s in states:
+        pts = np.concatenate([source_outline(s.source), *[box_corners(b) for b in s.gripper]])
+        assert np.min(np.linalg.norm(pts - s.radar.position_m, axis=1)) > 0.03
+
+
+@pytest.mark.parametrize("sid", POURS)
+def test_pour_ends_at_the_requested_fill_level(sid: str) -> None:
+    scene, states = run(sid)
+    want = scene.scenario.pour.fill_level_m
+    assert want is not None
+    assert states[-1].truth.level_cm == pytest.approx(want * 100, abs=0.2)
+    assert scene.plan.max_tilt_deg <= scene.scenario.pour.max_tilt_deg
+
+
+def test_tilt_solver_brackets_the_wanted_volume() -> None:
+    from sim.scene import poured_volume_m3, solve_max_tilt_deg
+
+    sc = load_scenario("pour-basic-v1")
+    r, h, v0 = sc.source.inner_radius_m, sc.source.inner_height_m, sc.source_initial_volume_ml * 1e-6
+    want = 250e-6
+    tilt = solve_max_tilt_deg(r, h, v0, sc.pour, want)
+    at = poured_volume_m3(r, h, v0, dataclasses.replace(sc.pour, max_tilt_deg=tilt))
+    below = poured_volume_m3(r, h, v0, dataclasses.replace(sc.pour, max_tilt_deg=tilt - 0.2))
+    assert below <= want < at
+    assert at == pytest.approx(want, rel=0.02)
+    # more than the cup can give at the bound: the bound
+    assert solve_max_tilt_deg(r, h, v0, sc.pour, 1.0) == sc.pour.max_tilt_deg
+
+
 def test_target_level_never_decreases_and_slosh_stays_small() -> None:
     _, states = run("pour-basic-v1")
     truth = np.array([s.truth.level_cm for s in states])
@@ -104,7 +150,7 @@ def test_target_level_never_decreases_and_slosh_stays_small() -> None:
 
 def test_arm_tracks_the_planned_tilt_through_the_physics() -> None:
     scene, states = run("pour-basic-v1")
-    plan = scene.scenario.pour
+    plan = scene.plan
     tilt = np.array([math.degrees(math.acos(min(1.0, s.source.pose.rotation[2, 2]))) for s in states])
     want = np.array([plan.tilt_deg_at(s.time_s) for s in states])
     assert np.max(np.abs(tilt - want)) < 2.0
