@@ -40,7 +40,9 @@ class Pipeline:
             (options in ``clutter_options``) or a built filter with ``update(r) -> r``.
         grid: the AoA-ToF grid; default :func:`radareye.dsp.beamform.default_grid` for ``geometry``.
         tracker_options: keyword options of the tracker (when ``tracker`` is a name).
-        window: the beamformer's sample window (``"none"`` or ``"hann"``).
+        window: the beamformer's sample window, ``"hann"`` (default: range sidelobes at -31 dB instead of the
+            rectangular window's -13 dB, so a strong interferer two bins away no longer reshapes the surface's
+            peak; the price is a main lobe twice as wide) or ``"none"``.
         clutter_options: keyword options of the clutter filter (when ``clutter`` is a name).
 
     Attributes:
@@ -55,7 +57,7 @@ class Pipeline:
         clutter: str | ClutterFilter | None = None,
         grid: AoaTofGrid | None = None,
         tracker_options: dict[str, Any] | None = None,
-        window: str = "none",
+        window: str = "hann",
         clutter_options: dict[str, Any] | None = None,
     ) -> None:
         self.cfg = cfg

@@ -115,7 +115,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="none",
         help="static-clutter filter: none (default), adaptive, first-frames (radareye.dsp.clutter)",
     )
-    g.add_argument("--window", default="none", choices=["none", "hann"], help="beamformer sample window")
+    g.add_argument("--window", default="hann", choices=["none", "hann"], help="beamformer sample window (hann)")
     o = p.add_argument_group("output")
     o.add_argument("--output", "-o", metavar="CSV", help="write the levels here (default stdout)")
     o.add_argument("--max-frames", type=int, metavar="N", help="stop after N frames")

@@ -53,11 +53,17 @@ def allowed(
     return True
 
 
-def rate_cells(max_rate_m_per_s: float | None, dt_s: float, range_step_m: float) -> int | None:
-    """Range cells one transition may move under the rate bound: max(1, ceil(v dt / step)); None = no bound."""
-    if max_rate_m_per_s is None or not (math.isfinite(dt_s) and dt_s > 0) or not range_step_m > 0:
+def cumulative_allowance_cells(max_rate_m_per_s: float | None, times_s: list[float], range_step_m: float) -> int | None:
+    """Range cells the rate bound allows at the last of the slots at ``times_s``: floor of the cumulative
+    allowance v * (t_last - t_first) / step minus its floor one slot earlier (None = no bound)."""
+    if max_rate_m_per_s is None or not range_step_m > 0:
         return None
-    return max(1, math.ceil(max_rate_m_per_s * dt_s / range_step_m - 1e-9))
+    total = 0.0
+    floors = [0]
+    for a, b in itertools.pairwise(times_s):
+        total += max_rate_m_per_s * max(b - a, 0.0) / range_step_m
+        floors.append(math.floor(total + 1e-9))
+    return floors[-1] - floors[-2] if len(floors) > 1 else 0
 
 
 def path_cost(powers: list[np.ndarray], path: list[tuple[int, int]], **weights: float) -> float:
@@ -115,7 +121,7 @@ class LiteralPhysicsTracker(Tracker):
         normalize: str = "max",
         init_frames: int = 10,
         max_flow_ml_per_s: float | None = 150.0,
-        rate_margin_cm_per_s: float = 5.0,
+        rate_margin_cm_per_s: float = 2.0,
         monotone: bool = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
@@ -169,6 +175,7 @@ class LiteralPhysicsTracker(Tracker):
         self._bps: list[list[list[tuple[int, int]]]] = []  # per slot: [i'][j'] -> source cell
         self._updates: list[object] = []  # per update: slot number, "init" or None
         self._last_t = math.nan
+        self._times = [0.0]  # slot times as the allowance sees them (dt of each slot accumulated)
         self._init: list[list[float]] | None = None
         self._init_n = 0
         self._start: tuple[int, int] | None = None
@@ -223,7 +230,8 @@ class LiteralPhysicsTracker(Tracker):
         if not (math.isfinite(dt) and dt > 0):
             dt = self.frame_period_s
         step = self.grid.range_step_m if n_r > 1 else 0.0
-        max_cells = rate_cells(self.max_rate_m_per_s, dt, step)
+        self._times.append(self._times[-1] + dt)
+        max_cells = cumulative_allowance_cells(self.max_rate_m_per_s, self._times, step)
         half = (self.q - 1) // 2
         e_new = [[math.inf] * n_r for _ in range(n_a)]
         bp = [[(-1, -1)] * n_r for _ in range(n_a)]

@@ -48,9 +48,10 @@ argmax of their running mean (inside the opening window), and the DP then starts
 Beyond the paper (each an option; ``physics-paper`` in the registry turns them all off)
 -------------------------------------------------------------------------------------
 - ``max_flow_ml_per_s`` (default 150): the level cannot rise faster than the largest inflow over the opening's
-  area, v = q / (pi R^2), plus ``rate_margin_cm_per_s`` (default 5 cm/s) for slosh and ripple. The range
-  offsets allowed between two updates dt apart are capped at max(1, ceil(v dt / range_step)) cells (a
-  Markov path can only bound per-transition moves: at the default grid this is 1 cell = 2.3 mm per frame).
+  area, v = q / (pi R^2) (3 cm/s for 150 ml/s into a 4 cm radius), plus ``rate_margin_cm_per_s`` (default
+  2 cm/s) for slosh and ripple. Enforced exactly below the grid step by :class:`RateAllowance` (range moves
+  are allowed on a schedule that totals v * tau over any time tau). The path may lag a fast slosh by a few
+  cells; the refinement climbs to the lobe's peak from there, so the reported level follows.
 - ``monotone`` (default off): while filling, the level does not fall, so a transition may move the range
   (away from the radar) by at most ``slosh_cells`` cells (default 0: only sub-cell slosh, which the sub-bin
   refinement follows). A per-transition tolerance, not cumulative. Only valid for filling captures.
@@ -110,25 +111,49 @@ def penalty_weights(
     return w * w_theta * sa, w * w_tau * sr
 
 
-def neighbourhood(
-    q: int, range_step_m: float, dt_s: float, max_rate_m_per_s: float | None, monotone: bool, slosh_cells: int
-) -> tuple[int, int, int]:
+class RateAllowance:
+    """Range cells a path may move at each slot under a level-rate bound v, exactly and without extra state.
+
+    The displacement allowed over any stretch of time tau is v * tau. On a grid whose range step exceeds
+    v * dt (the default grid: 2.3 mm against 1 mm per 20 ms frame at 5 cm/s) a per-transition bound of
+    ceil(v dt / step) cells would let the path run at a cell per frame, several times faster than v. Instead
+    the allowance accumulates with time, A_s = sum of v dt / step over the slots so far, and slot s may move
+    by n_s = floor(A_s) - floor(A_{s-1}) cells (0 on most slots). Over any run of slots the moves total at most
+    v * tau / step + 1 cells: the rate bound with one cell of slack, the same for every path, so the problem
+    stays a Markov (time-varying) shortest path and the DP stays exact.
+    """
+
+    def __init__(self, max_rate_m_per_s: float | None, range_step_m: float) -> None:
+        self.rate = max_rate_m_per_s
+        self.step = float(range_step_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self._acc = 0.0
+
+    def cells(self, dt_s: float) -> int | None:
+        """Cells allowed between the previous slot and this one (None: no bound)."""
+        if self.rate is None or not self.step > 0:
+            return None
+        before = math.floor(self._acc + 1e-9)
+        self._acc += self.rate * max(float(dt_s), 0.0) / self.step
+        return math.floor(self._acc + 1e-9) - before
+
+
+def neighbourhood(q: int, max_cells: int | None, monotone: bool, slosh_cells: int) -> tuple[int, int, int]:
     """Allowed offsets of one transition: (lo, hi, ha) with range offsets dj = j' - j in [lo, hi] and angle
     offsets |di| <= ha.
 
     Args:
         q: the paper's neighbourhood size Q (odd, >= 1).
-        range_step_m: grid range step [m].
-        dt_s: time between the two slots [s] (NaN or <= 0: the rate bound is not applied).
-        max_rate_m_per_s: largest level rate [m/s], None for no bound.
+        max_cells: range cells the rate bound allows at this slot (:class:`RateAllowance`), None = no bound.
         monotone: forbid the range to grow (level to fall) by more than ``slosh_cells`` cells.
         slosh_cells: tolerance of the monotone constraint [cells].
     """
     h = (q - 1) // 2
     lo, hi = -h, h
-    if max_rate_m_per_s is not None and math.isfinite(dt_s) and dt_s > 0 and range_step_m > 0:
-        n = max(1, math.ceil(max_rate_m_per_s * dt_s / range_step_m - 1e-9))
-        lo, hi = max(lo, -n), min(hi, n)
+    if max_cells is not None:
+        lo, hi = max(lo, -max_cells), min(hi, max_cells)
     if monotone:
         hi = min(hi, max(0, int(slosh_cells)))
     return lo, hi, h
@@ -272,7 +297,7 @@ class PhysicsTracker(Tracker):
         normalize: str = "max",
         init_frames: int = 10,
         max_flow_ml_per_s: float | None = 150.0,
-        rate_margin_cm_per_s: float = 5.0,
+        rate_margin_cm_per_s: float = 2.0,
         monotone: bool = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
@@ -349,6 +374,7 @@ class PhysicsTracker(Tracker):
         self._base = 0  # first slot not committed
         self._slot = -1  # last DP slot
         self._last_t = math.nan
+        self._allowance = RateAllowance(self.max_rate_m_per_s, self._step_m)
         self._init_sum: np.ndarray | None = None
         self._init_count = 0
         self._init_cell: int | None = None
@@ -445,7 +471,7 @@ class PhysicsTracker(Tracker):
         dt = float(time_s) - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
         if not (math.isfinite(dt) and dt > 0):
             dt = self.frame_period_s
-        lo, hi, ha = neighbourhood(self.q, self._step_m, dt, self.max_rate_m_per_s, self.monotone, self.slosh_cells)
+        lo, hi, ha = neighbourhood(self.q, self._allowance.cells(dt), self.monotone, self.slosh_cells)
         m, code1, code2 = self._minplus.step(self._e - self._prev, lo, hi, ha)
         e = m - p
         e += self._mask_cost

@@ -3,12 +3,12 @@ consecutive frames.
 
 Each frame's range envelope is the spectrum's maximum over angle (float [n_range]); its local maxima are
 the frame's peaks. The estimate at frame t pools the peaks of the last ``window_frames`` frames (default 5),
-keeps the ``top_n`` (default 5) highest of them (fewer while the window is still filling: as many as
-frames in it, so a lone frame is not averaged with its own sidelobes) and averages their (parabolically refined) ranges with equal
-weight. When the surface is the strongest echo in every frame of the window this is a 5-frame moving average
-of the peak range; an interferer that is stronger in some frames pulls the average towards it (that is the
-baseline's weakness). ``bin`` reports the cell of the strongest peak of the current frame; confidence is
-1 - (spread of the averaged ranges / one grid range span), clipped to 0..1.
+keeps the ``top_n`` (default 5) highest of them (fewer while the window is still filling: as many as frames
+in it, so a lone frame is not averaged with its own sidelobes) and averages their (parabolically refined)
+ranges with equal weight. When the surface is the strongest echo in every frame of the window this is a
+5-frame moving average of the peak range; an interferer that is stronger in some frames pulls the average
+towards it (that is the baseline's weakness). ``bin`` reports the cell of the strongest peak of the current
+frame; confidence is 1 - (spread of the averaged ranges / the grid's range span), clipped to 0..1.
 """
 
 from __future__ import annotations
