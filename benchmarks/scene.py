@@ -2,7 +2,8 @@
 
 Runs the scenario's full pour (MJCF build, path planning, IK, MuJoCo stepping at 2 ms with the computed-
 torque controller, the analytic fluid, one SceneState per radar frame) ``--repeats`` times after one warm-up
-run (so that the one-off imports of mujoco and scipy are not counted; their cost is printed separately) and
+run (so that the one-off imports of mujoco and scipy and the cached tilt solve for ``fill_level_m`` are not
+counted; their costs are printed separately) and
 prints the median wall time and the real-time factor = simulated seconds / wall seconds, on this one core.
 The components are timed side by side in the same process: the fluid model alone (replaying the simulated
 tilt and lip), and MuJoCo stepping alone.
@@ -43,6 +44,12 @@ def main(argv: list[str] | None = None) -> int:
         states = list(PourScene(sc, seed=args.seed).states())
         return time.perf_counter() - start, states
 
+    from sim.scene import poured_volume_m3
+
+    poured_volume_m3.cache_clear()
+    start = time.perf_counter()
+    PourScene(sc, seed=args.seed)  # solves the tilt for fill_level_m (cached per process afterwards)
+    t_solve = time.perf_counter() - start
     run_once()  # warm-up
     walls = []
     states: list = []
@@ -80,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"scenario {sc.id}: {sim_s:.2f} s simulated, {sc.n_frames} frames at {sc.frame_rate_hz:g} Hz, 2 ms physics")
     print(f"import mujoco+scipy (once per process, not counted): {t_import * 1e3:.0f} ms")
+    print(f"tilt solve for fill_level_m (once per scenario and process, not counted): {t_solve * 1e3:.0f} ms")
     print(
         f"full scene: median {wall * 1e3:.1f} ms over {args.repeats} runs "
         f"(min {min(walls) * 1e3:.1f}, max {max(walls) * 1e3:.1f})"
