@@ -91,6 +91,8 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
             notes.append(f"{fn.__name__.lstrip('_')}: {skip}")
             continue
         for name, fig in made:
+            fig.canvas.draw()  # lay out once; then freeze it so that the PDF gets exactly the PNG's layout
+            fig.set_layout_engine("none")
             for ext in ("png", "pdf"):
                 p = out / f"{name}.{ext}"
                 fig.savefig(p, bbox_inches="tight")

@@ -43,9 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser("demo", help="run the quick suite (training the learned model if needed) and plot it")
     d.add_argument("--out", default="results/demo", help="results folder (default results/demo)")
     d.add_argument("--executor", default="local", help="local (2 processes), local:N, inline or dask://HOST:PORT")
-    d.add_argument(
-        "--trackers", default=DEFAULT_TRACKERS, help=f"comma-separated trackers (default {DEFAULT_TRACKERS})"
-    )
+    d.add_argument("--trackers", default=None, help="comma-separated trackers (default: the quick suite's)")
     d.add_argument(
         "--model", default=None, help="learned model file (default $RADAREYE_LEARNED_MODEL or models/learned.pt)"
     )
@@ -130,7 +128,8 @@ def run_demo(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     out = Path(args.out)
-    trackers = _split(args.trackers) or []
+    suite = load_suite("quick")
+    trackers = _split(args.trackers) or list(suite.trackers)
     if "learned" in trackers and resolve_trackers(["learned"])[0]:
         model = Path(args.model or os.environ.get("RADAREYE_LEARNED_MODEL") or "models/learned.pt").resolve()
         if not model.exists():
@@ -139,7 +138,6 @@ def run_demo(args: argparse.Namespace) -> int:
                 trackers.remove("learned")
         if model.exists():
             os.environ["RADAREYE_LEARNED_MODEL"] = str(model)  # inherited by the local worker processes
-    suite = load_suite("quick")
     summary = run_suite(suite, out, trackers=trackers, executor=args.executor, command=["radareye", *sys.argv[1:]])
     _plot(out)
     table = headline_table(summary)
@@ -153,19 +151,17 @@ def run_demo(args: argparse.Namespace) -> int:
 
 
 def _train_learned(model: Path) -> bool:
-    """Train the learned baseline with its own command (``radareye train-learned``); True on success."""
+    """Train the learned baseline with its own command (``radareye train-learned --out MODEL``, its default
+    training suite, disjoint from the evaluation suites); True when a model was saved."""
     from radareye.cli.main import build_parser
 
     parser = build_parser()
     try:
-        train_args = parser.parse_args(["train-learned", "--out", str(model), "--quick"])
+        train_args = parser.parse_args(["train-learned", "--out", str(model)])
     except SystemExit:
-        try:
-            train_args = parser.parse_args(["train-learned", "--out", str(model)])
-        except SystemExit:
-            print("radareye demo: `radareye train-learned` is not available", file=sys.stderr)
-            return False
-    print(f"radareye demo: training the learned baseline -> {model}", file=sys.stderr)
+        print("radareye demo: `radareye train-learned` is not available", file=sys.stderr)
+        return False
+    print(f"radareye demo: no learned model at {model}; training one (radareye train-learned)", file=sys.stderr)
     model.parent.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     try:
