@@ -1,15 +1,21 @@
 """The MuJoCo pouring scene: a 7-DoF arm pours from a source cup into the target; per radar frame a SceneState.
 
 ``PourScene(scenario, seed).states()`` builds the MJCF (``scenes/pour_scene.xml`` with the scenario's
-container geometry), plans the source's path (IK at 100 Hz along the pour plan, the lip held over the
-target's opening, the cup and gripper kept above the rim by a clearance computed from their geometry),
-steps the physics (computed-torque control of the arm's motors tracking the IK trajectory, 2 ms steps) and
-the analytic fluid (:mod:`sim.fluid`) from the source's *simulated* pose, and yields one
-:class:`sim.state.SceneState` per radar frame. MuJoCo is imported lazily; a static scenario needs no MuJoCo.
+container geometry) and plans the source's path as a function of its tilt: the lip moves from beside the
+rim (upright) to ``lip_offset_m`` inside the opening before the liquid reaches it, at the least height that
+keeps the cup, fingers and palm ``body_clearance_m`` above the rim wherever they are over the target (a
+keep-out computed from their geometry, smoothed); with ``fill_level_m`` the tilt is first solved so that the
+fluid model pours that level. The cup-frame poses along the plan go through damped-least-squares IK (6-D,
+50 Hz, null-space pull to a rest posture) into a clamped cubic joint spline; the physics steps at ~2 ms with
+a computed-torque controller (``M(q) (qdd_ref + Kp e + Kd de) + bias``) on the seven motor actuators; the
+analytic fluid (:mod:`sim.fluid`) is stepped with the source's *simulated* tilt and lip; one
+:class:`sim.state.SceneState` is yielded per radar frame. MuJoCo is imported lazily; a static scenario needs
+no MuJoCo.
 
 Simplifications (stated, not hidden): the cup is rigidly attached to the hand (the fingers are actuated and
-closed on it, but the grasp is not held by friction); the arm does not collide with itself; the liquid's
-mass is not added to the cup (the arm's gravity is compensated anyway).
+closed on it, but the grasp is not held by friction, and finger-cup contacts are off); the arm does not
+collide with itself and has no joint limits; the liquid's mass is not added to the cup (the arm's gravity is
+compensated anyway); the radar bracket has no collision geometry (the tests check the distance instead).
 """
 
 from __future__ import annotations
@@ -134,7 +140,10 @@ class PourScene:
     """A scenario made concrete: MuJoCo physics + analytic fluid, one :class:`SceneState` per radar frame.
 
     Attributes: ``scenario``, ``seed``, ``radar_height_m`` (radar above the target's inner bottom),
-    ``container_radius_m`` (target inner radius), ``radar`` (Pose), ``target`` (Container).
+    ``container_radius_m`` (target inner radius), ``radar`` (Pose), ``target`` (Container), ``plan`` (the pour
+    plan followed, tilt solved for ``fill_level_m``). After a pour has been iterated: ``min_lip_clearance_m``
+    (lowest lip height above the rim while liquid was leaving) and ``contacts_with_target`` (physics steps x
+    penetrating contacts between any body and the target; 0 expected).
     """
 
     def __init__(self, scenario: Scenario | str, seed: int, layout: SceneLayout | None = None) -> None:
@@ -162,6 +171,8 @@ class PourScene:
         )
         self.liquid = liquid_props(sc.liquid)
         self._tilt_in_rad: float | None = None
+        self.min_lip_clearance_m = math.inf
+        self.contacts_with_target = 0
         #: the pour plan the arm follows: the scenario's, with the tilt solved for ``fill_level_m`` if given
         self.plan = sc.pour
         if sc.source is not None and sc.pour.fill_level_m is not None:
