@@ -104,8 +104,8 @@ def test_history_ring_keeps_memory_bounded_and_path_complete() -> None:
     path = tr.path()
     assert path.shape == (n, 2) and (path >= 0).all()
     steps = np.abs(np.diff(path, axis=0))
-    # within the live (uncommitted) part of the ring every step respects the Q x Q window
-    assert (steps[-8:] <= 2).all()
+    # within the live (uncommitted) part of the ring, at least its last quarter, every step respects the window
+    assert (steps[-3:] <= 2).all()
 
 
 def test_unusable_spectrum_gives_nan_and_no_path_cell() -> None:

@@ -35,7 +35,7 @@ def level_cm_from_range(range_m: float, geometry: MountGeometry) -> float:
     """Liquid level [cm] of the specular surface echo at one-way ``range_m`` [m]
     (:func:`radareye.dsp.geometry.level_cm_from_range`: ``radar_height_m - range_m``, whatever the tilt or
     lateral offset, because the surface is a horizontal mirror). NaN stays NaN."""
-    return float(_geo.level_cm_from_range(float(range_m), geometry))
+    return (geometry.radar_height_m - float(range_m)) * 100.0  # = _geo.level_cm_from_range, without array overhead
 
 
 def range_m_from_level(level_cm: float, geometry: MountGeometry) -> float:

@@ -32,9 +32,9 @@ The penalty is separable (L1), so the Q x Q minimum is computed exactly as a 1-D
 followed by a 1-D minimum over angle offsets: 2Q shifted candidates per cell instead of Q^2, vectorized in
 numpy on preallocated strided views. Each update is O(n_angle * n_range * Q), independent of T; the arg-mins
 (two bytes per cell and slot, see :class:`_MinPlus`) are kept in a ring of ``history`` slots and
-:meth:`PhysicsTracker.path` backtracks through them. When the ring is full its oldest quarter is committed
-from the then-best path (the standard truncated traceback; survivor paths merge within a few frames, far
-inside the default 4096 slots), so memory stays bounded on endless live streams. E is shifted by its minimum
+:meth:`PhysicsTracker.path` backtracks through them. When the ring is full its oldest three quarters are
+committed from the then-best path (the standard truncated traceback; survivor paths merge within a few frames,
+far inside the 1024 slots that stay live), so memory stays bounded on endless live streams. E is shifted by its minimum
 every update (arg-mins unchanged) so it never grows.
 
 Start
@@ -77,9 +77,12 @@ from numpy.lib.stride_tricks import as_strided
 from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
-from radareye.track.base import Tracker, opening_mask, spectrum_usable
+from radareye.track.base import Tracker, opening_mask
 from radareye.track.refine import RangeRefiner
 
+#: dtype of the DP arrays: float32 halves the memory traffic; E is shifted to min 0 every update, so its
+#: values stay O(10) and float32's 1e-7 relative precision resolves cost differences far below any weight.
+DP_DTYPE = np.float32
 _INIT = -2  # marker: an update consumed by the static initialization
 _SKIP = -1  # marker: an update that gave no estimate (unusable spectrum)
 
@@ -162,19 +165,20 @@ def neighbourhood(q: int, max_cells: int | None, monotone: bool, slosh_cells: in
 class _MinPlus:
     """min over the allowed window of A(x) + penalty(x -> x'), with the arg-min encoded, on fixed buffers.
 
-    ``step(A, lo, hi, ha)`` returns ``(M, code1, code2)``: M [n_a, n_r] float64 with
+    ``step(A, lo, hi, ha)`` returns ``(M, code1, code2)``: M [n_a, n_r] (:data:`DP_DTYPE`) with
     M(i', j') = min_{|di| <= ha, lo <= dj <= hi} A(i' - di, j' - dj) + a |di| + b |dj| (out-of-grid sources
     excluded), exact because the L1 penalty separates into a range pass (M1, over dj) and an angle pass (over
     di). The arg-mins are kept as bit masks (uint8 [n_a, n_r]) of the window positions that reach the minimum:
     bit k of ``code1[i, j']`` is set when dj = hi - k attains M1(i, j'), bit k of ``code2[i', j']`` when
-    di = ha - k attains M(i', j'); :func:`_source` decodes them (lowest set bit: the first minimum, as
-    ``argmin``). Computing the masks costs three vectorized calls where ``argmin`` over the short window axis
+    di = ha - k attains M(i', j'); :meth:`PhysicsTracker._backtrack` decodes them (lowest set bit: the first
+    minimum, as ``argmin``). Computing the masks costs three vectorized calls where ``argmin`` over the short window axis
     would cost several times more.
     """
 
     def __init__(self, n_a: int, n_r: int, a: float, b: float) -> None:
         self.n_a, self.n_r, self.a, self.b = n_a, n_r, float(a), float(b)
         self._views: dict[tuple[int, int, int], tuple] = {}
+        self._ones = np.ones(n_a * n_r, dtype=np.uint8)
 
     def _buffers(self, lo: int, hi: int, ha: int) -> tuple:
         key = (lo, hi, ha)
@@ -183,25 +187,29 @@ class _MinPlus:
             w1, w2 = hi - lo + 1, 2 * ha + 1
             if max(w1, w2) > 8:
                 raise ValueError(f"neighbourhood wider than 8 cells ({w1} x {w2}): use q <= 7")
-            p1 = np.full((n_a, n_r + w1 - 1), np.inf)
+            p1 = np.full((n_a, n_r + w1 - 1), np.inf, dtype=DP_DTYPE)
             s0, s1 = p1.strides
             v1 = as_strided(p1, shape=(w1, n_a, n_r), strides=(s1, s0, s1))  # v1[k, i, j'] = p1[i, j' + k]
-            pen1 = (self.b * np.abs(hi - np.arange(w1, dtype=np.float64)))[:, None, None]  # k <-> dj = hi - k
-            p2 = np.full((n_a + 2 * ha, n_r), np.inf)
+            pen1 = (self.b * np.abs(hi - np.arange(w1, dtype=DP_DTYPE)))[:, None, None].astype(
+                DP_DTYPE
+            )  # k <-> dj = hi - k
+            p2 = np.full((n_a + 2 * ha, n_r), np.inf, dtype=DP_DTYPE)
             t0, t1 = p2.strides
             v2 = as_strided(p2, shape=(w2, n_a, n_r), strides=(t0, t0, t1))  # v2[k, i', j'] = p2[i' + k, j']
-            pen2 = (self.a * np.abs(ha - np.arange(w2, dtype=np.float64)))[:, None, None]  # k <-> di = ha - k
+            pen2 = (self.a * np.abs(ha - np.arange(w2, dtype=DP_DTYPE)))[:, None, None].astype(
+                DP_DTYPE
+            )  # k <-> di = ha - k
             bufs = (
                 p1,
                 v1,
                 pen1,
-                np.empty((w1, n_a, n_r)),
+                np.empty((w1, n_a, n_r), dtype=DP_DTYPE),
                 np.empty((w1, n_a, n_r), dtype=bool),
                 (1 << np.arange(w1)).astype(np.uint8),
                 p2,
                 v2,
                 pen2,
-                np.empty((w2, n_a, n_r)),
+                np.empty((w2, n_a, n_r), dtype=DP_DTYPE),
                 np.empty((w2, n_a, n_r), dtype=bool),
                 (1 << np.arange(w2)).astype(np.uint8),
             )
@@ -211,29 +219,21 @@ class _MinPlus:
     def step(self, a_cost: np.ndarray, lo: int, hi: int, ha: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p1, v1, pen1, c1, q1, bit1, p2, v2, pen2, c2, q2, bit2 = self._buffers(lo, hi, ha)
         n_a, n_r = self.n_a, self.n_r
-        p1[:, hi : hi + n_r] = a_cost  # padded index of source j = j' - dj is j' + (hi - dj)
-        np.add(v1, pen1, out=c1)
-        m1 = np.minimum.reduce(c1, axis=0)
-        np.equal(c1, m1, out=q1)
-        code1 = bit1 @ q1.view(np.uint8).reshape(bit1.shape[0], -1)
+        if lo == hi == 0:  # no range move allowed at this slot (most slots under the rate bound)
+            m1 = a_cost
+            code1 = self._ones
+        else:
+            p1[:, hi : hi + n_r] = a_cost  # padded index of source j = j' - dj is j' + (hi - dj)
+            np.add(v1, pen1, out=c1)
+            m1 = np.minimum.reduce(c1, axis=0)
+            np.equal(c1, m1, out=q1)
+            code1 = bit1 @ q1.view(np.uint8).reshape(bit1.shape[0], -1)
         p2[ha : ha + n_a] = m1  # padded index of source i = i' - di is i' + (ha - di)
         np.add(v2, pen2, out=c2)
         m2 = np.minimum.reduce(c2, axis=0)
         np.equal(c2, m2, out=q2)
         code2 = bit2 @ q2.view(np.uint8).reshape(bit2.shape[0], -1)
         return m2, code1.reshape(n_a, n_r), code2.reshape(n_a, n_r)
-
-
-def _lowest_bit(code: int) -> int:
-    return (code & -code).bit_length() - 1 if code else 0
-
-
-def _source(i2: int, j2: int, code1: np.ndarray, code2: np.ndarray, lo: int, hi: int, ha: int) -> tuple[int, int]:
-    """Source cell of the best transition into (i2, j2) from the encoded arg-mins of :class:`_MinPlus`."""
-    n_a, n_r = code1.shape
-    i = min(max(i2 - (ha - _lowest_bit(int(code2[i2, j2]))), 0), n_a - 1)
-    j = min(max(j2 - (hi - _lowest_bit(int(code1[i, j2]))), 0), n_r - 1)
-    return i, j
 
 
 def candidates_to_power(
@@ -336,7 +336,7 @@ class PhysicsTracker(Tracker):
             area_m2 = math.pi * geometry.container_radius_m**2
             self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
-        self._mask_cost = np.where(self.mask, 0.0, np.inf)
+        self._mask_cost = np.where(self.mask, 0.0, np.inf).astype(DP_DTYPE)
         self.penalty_unit = penalty_unit
         self.range_resolution_m = float(range_resolution_m)
         self.angle_resolution_rad = float(angle_resolution_rad)
@@ -378,14 +378,14 @@ class PhysicsTracker(Tracker):
         self._init_sum: np.ndarray | None = None
         self._init_count = 0
         self._init_cell: int | None = None
-        self._prev = np.zeros((self._n_a, self._n_r))
+        self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self.refiner.reset()
         start = self._initial_cell(initial)
         if start is not None:
             self._seed(self._nearest_allowed(start))
         elif self.init_frames > 0:
             self._e = None  # DP starts after the static initialization
-            self._init_sum = np.zeros((self._n_a, self._n_r))
+            self._init_sum = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         else:
             self._e = self._mask_cost.copy()  # free start
 
@@ -399,22 +399,24 @@ class PhysicsTracker(Tracker):
 
     def _seed(self, flat: int) -> None:
         """Pin the predecessor of the next slot to cell ``flat`` (E = 0 there, inf elsewhere; P_prev = 0)."""
-        self._e = np.full((self._n_a, self._n_r), np.inf)
+        self._e = np.full((self._n_a, self._n_r), np.inf, dtype=DP_DTYPE)
         self._e.flat[flat] = 0.0
-        self._prev = np.zeros((self._n_a, self._n_r))
+        self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self._init_cell = flat
 
     # ---- updates --------------------------------------------------------------------------------------
     def _normalized(self, power: np.ndarray) -> np.ndarray | None:
-        p = np.asarray(power, dtype=np.float64)
-        if not spectrum_usable(p):
+        # The maximum propagates NaN and inf: one reduction checks that the spectrum is usable.
+        peak = float(np.max(power))
+        if not (math.isfinite(peak) and peak > 0.0):
             return None
-        if self.normalize == "max":
-            peak = float(p[self.mask].max()) if self.opening_window else float(p.max())
-            if not peak > 0:
+        if self.opening_window:
+            peak = float(np.max(power, where=self.mask, initial=0.0))
+            if not peak > 0.0:
                 return None
-            p = p / peak
-        return p
+        if self.normalize == "max":
+            return np.multiply(power, DP_DTYPE(1.0 / peak), dtype=DP_DTYPE)
+        return np.asarray(power, dtype=DP_DTYPE)
 
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One spectrum -> the end of the current best path, refined; NaN for an unusable spectrum."""
@@ -480,8 +482,8 @@ class PhysicsTracker(Tracker):
             e = self._mask_cost - p
             best = int(np.argmin(e))
         e -= e.flat[best]
-        if self._slot + 1 - self._base >= self.history:  # the ring is full: commit its oldest quarter
-            self._commit(self.history // 4)
+        if self._slot + 1 - self._base >= self.history:  # the ring is full: commit its oldest 3/4
+            self._commit(self.history - self.history // 4)
         self._slot += 1
         slot = self._slot
         k = slot % self.history
@@ -498,13 +500,20 @@ class PhysicsTracker(Tracker):
         """Flat cells of slots _base.._slot of the current best path."""
         if self._slot < self._base:
             return []
-        i, j = divmod(int(np.argmin(self._e)), self._n_r)
-        out = [i * self._n_r + j]
-        for s in range(self._slot, self._base, -1):
-            k = s % self.history
-            lo, hi, ha = (int(v) for v in self._win[k])
-            i, j = _source(i, j, self._code1[k], self._code2[k], lo, hi, ha)
-            out.append(i * self._n_r + j)
+        n_a, n_r, h = self._n_a, self._n_r, self.history
+        i, j = divmod(int(np.argmin(self._e)), n_r)
+        out = [i * n_r + j]
+        code1 = self._code1.reshape(h, -1)
+        code2 = self._code2.reshape(h, -1)
+        win = self._win.tolist()
+        for s in range(self._slot, self._base, -1):  # _source inlined: this loop runs over the whole ring
+            k = s % h
+            _, hi, ha = win[k]
+            c = int(code2[k, i * n_r + j])
+            i = min(max(i - ha + ((c & -c).bit_length() - 1 if c else 0), 0), n_a - 1)
+            c = int(code1[k, i * n_r + j])
+            j = min(max(j - hi + ((c & -c).bit_length() - 1 if c else 0), 0), n_r - 1)
+            out.append(i * n_r + j)
         out.reverse()
         return out
 

@@ -70,8 +70,14 @@ class RangeRefiner:
                 j -= 1
             else:
                 break
-        frac, _ = _dsp.parabolic_peak(power_row, j)
-        return float(np.interp(frac, np.arange(self._ranges.shape[0]), self._ranges))
+        if 0 < j < n - 1:  # 3-point parabola (radareye.dsp.refine.parabolic_offset, inlined: it runs per frame)
+            a, b, c = float(power_row[j - 1]), float(power_row[j]), float(power_row[j + 1])
+            den = a - 2.0 * b + c
+            d = 0.5 * (a - c) / den if den < 0.0 else 0.0
+            d = min(max(d, -0.5), 0.5)
+            r0 = float(self._ranges[j])
+            return r0 + d * (float(self._ranges[j + 1]) - r0 if d > 0 else r0 - float(self._ranges[j - 1]))
+        return float(self._ranges[j])
 
     def refine(self, spectrum: Spectrum, i: int, j: int) -> float:
         """Refined one-way range [m] of the echo at cell (i, j) of ``spectrum``."""
