@@ -171,8 +171,8 @@ class _MinPlus:
     di). The arg-mins are kept as bit masks (uint8 [n_a, n_r]) of the window positions that reach the minimum:
     bit k of ``code1[i, j']`` is set when dj = hi - k attains M1(i, j'), bit k of ``code2[i', j']`` when
     di = ha - k attains M(i', j'); :meth:`PhysicsTracker._backtrack` decodes them (lowest set bit: the first
-    minimum, as ``argmin``). Computing the masks costs three vectorized calls where ``argmin`` over the short window axis
-    would cost several times more.
+    minimum, as ``argmin``). Computing the masks costs three vectorized calls where ``argmin`` over the short
+    window axis would cost several times more.
     """
 
     def __init__(self, n_a: int, n_r: int, a: float, b: float) -> None:
