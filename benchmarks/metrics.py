@@ -17,7 +17,9 @@ Definitions (all on the frames of one trial, one tracker):
 - ``latency_median_ms``, ``latency_p95_ms``: per-update time of the pipeline (raw ADC frame -> estimate) [ms].
 
 Extra metrics: ``@register_metric("name")`` on a function ``(data: dict[str, np.ndarray], tracker_index:
-int) -> dict[str, float]``; a suite lists ``extra_metrics = ["name"]`` and every row gets the returned columns.
+int) -> dict[str, float]``; a suite lists ``extra_metrics = ["name"]`` (or ``"package.module:function"``,
+imported where the trial runs: the form to use with process or Dask workers) and every row gets the
+returned columns.
 ``data`` holds the trial's arrays as saved in its npz (see :mod:`benchmarks.runner`).
 """
 
@@ -143,9 +145,20 @@ def extra_metrics(names: tuple[str, ...] | list[str], data: dict[str, np.ndarray
     """Run the registered hooks ``names`` on one tracker of a trial; an unknown name raises ``KeyError``."""
     out: dict[str, float] = {}
     for name in names:
-        try:
-            hook = METRIC_HOOKS[name]
-        except KeyError:
-            raise KeyError(f"unknown extra metric {name!r}; registered: {', '.join(sorted(METRIC_HOOKS))}") from None
-        out.update(hook(data, tracker_index))
+        out.update(metric_hook(name)(data, tracker_index))
     return out
+
+
+def metric_hook(name: str) -> MetricHook:
+    """A registered hook, or ``"package.module:function"`` imported on first use (so that hooks defined in
+    other modules also exist in executor worker processes)."""
+    if name in METRIC_HOOKS:
+        return METRIC_HOOKS[name]
+    module, sep, attr = name.partition(":")
+    if sep:
+        import importlib
+
+        fn = getattr(importlib.import_module(module), attr)
+        METRIC_HOOKS[name] = fn
+        return fn
+    raise KeyError(f"unknown extra metric {name!r}; registered: {', '.join(sorted(METRIC_HOOKS))} (or module:function)")

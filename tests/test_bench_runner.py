@@ -314,3 +314,38 @@ def test_real_trials_match_across_executors(tmp_path) -> None:
                 for k in za.files:
                     if k != "latency_ms":
                         np.testing.assert_array_equal(za[k], zb[k], err_msg=k)
+
+
+def test_extra_metric_hook_adds_csv_columns(tmp_path) -> None:
+    from benchmarks.metrics import METRIC_HOOKS, register_metric
+
+    @register_metric("final-error")
+    def _final(data: dict, k: int) -> dict:
+        return {"final_err_cm": float(abs(data["est_level_cm"][k][-1] - data["truth_level_cm"][-1]))}
+
+    try:
+        text = TOY.replace("base_seed = 7", 'base_seed = 7\nextra_metrics = ["final-error"]')
+        run_suite(
+            parse_suite(text, "toy.toml"), tmp_path, executor="inline", fn=toy_trial, progress_stream=io.StringIO()
+        )
+        with open(tmp_path / "results.csv") as fh:
+            rows = list(csv.DictReader(fh))
+        row = next(r for r in rows if r["trial_id"] == "pour-c00-s7" and r["tracker"] == "physics")
+        with np.load(tmp_path / "trials" / "pour-c00-s7.npz") as z:
+            expect = abs(z["est_level_cm"][0][-1] - z["truth_level_cm"][-1])
+        assert float(row["final_err_cm"]) == pytest.approx(expect, rel=1e-5)
+    finally:
+        METRIC_HOOKS.pop("final-error", None)
+
+
+def final_error(data: dict, k: int) -> dict:
+    """An extra metric given by import path (works in worker processes)."""
+    return {"final_err_cm": float(abs(data["est_level_cm"][k][-1] - data["truth_level_cm"][-1]))}
+
+
+def test_extra_metric_by_import_path_in_worker_processes(tmp_path) -> None:
+    text = TOY.replace("base_seed = 7", 'base_seed = 7\nextra_metrics = ["tests.test_bench_runner:final_error"]')
+    run_suite(parse_suite(text, "toy.toml"), tmp_path, executor="local:2", fn=toy_trial, progress_stream=io.StringIO())
+    with open(tmp_path / "results.csv") as fh:
+        rows = [r for r in csv.DictReader(fh)]
+    assert all(r["final_err_cm"] != "" for r in rows)
