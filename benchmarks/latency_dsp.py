@@ -11,8 +11,10 @@ Printed/returned keys: ``beamform_literal_ms`` (median of the literal loop refer
 ``beamform_ms`` / ``beamform_p99_ms`` (the fast :meth:`Beamformer.power` on the same r), ``ratio``
 (literal / fast medians, measured side by side in the same process), ``frame_ms`` / ``frame_p99_ms`` (the
 whole :class:`Beamformer` call on a raw frame: chirp combination + spectrum), ``clutter_adaptive_ms`` (one
-update of the surface-excluding background), ``grid`` [n_angle, n_range], ``frame_shape`` [chirps, rx,
-samples], ``max_rel_err`` (fast vs literal on the timed frames), and ``crb_table`` (range error std of the
+update of the surface-excluding background, on a closed-form scene), ``grid`` [n_angle, n_range],
+``frame_shape`` [chirps, rx, samples], ``max_rel_err`` (fast vs literal on the timed frames), ``beamform_pool_ms`` /
+``beamform_pool_p99_ms`` (the fast beamformer in a second child with numpy's default BLAS pool, unpinned:
+what an unlimited real-time process pays), and ``crb_table`` (range error std of the
 zoom and ML refinements vs the bound over integrated SNR 10-40 dB).
 
 Run: ``.venv/bin/python -m benchmarks.latency_dsp [--frames N] [--json FILE]``.
@@ -84,10 +86,21 @@ def _measure_here(n_frames: int, n_literal: int, seed: int, crb_trials: int) -> 
         t_lit.append(time.perf_counter() - t0)
         p_fast = bf.power(r).astype(np.float64)
         max_err = max(max_err, float(np.max(np.abs(p_fast - p_lit)) / np.max(p_lit)))
+    # The adaptive clutter filter on a closed-form scene (leakage 4 cm, rim 20 cm, surface 25 cm moving
+    # 0.5 mm/frame, table 45 cm, white noise): random frames would make it re-acquire every frame.
+    from radareye.constants import C_M_PER_S
+
+    def echo(range_m: float, angle_rad: float, amp: complex) -> np.ndarray:
+        m = np.arange(cfg.num_rx)[:, None]
+        ph = cfg.freqs_hz[None, :] * (2 * range_m - m * bf.spacing_m * np.sin(angle_rad)) / C_M_PER_S
+        return amp * np.exp(2j * np.pi * ph)
+
+    static = echo(0.04, 0.0, 5.0) + echo(0.20, 0.15, 0.3j) + echo(0.45, 0.3, 1.0)
     flt = make_clutter("adaptive", cfg, geo)
     t_clut = []
     for i in range(min(n_frames, 200)):
-        r = rs[i % len(rs)]
+        r = static + echo(0.25 - 0.0005 * i, 0.0, 1.0)
+        r = (r + 0.05 * (rng.standard_normal(r.shape) + 1j * rng.standard_normal(r.shape))).astype(np.complex64)
         t0 = time.perf_counter()
         flt.update(r)
         t_clut.append(time.perf_counter() - t0)
@@ -128,8 +141,54 @@ def _measure_here(n_frames: int, n_literal: int, seed: int, crb_trials: int) -> 
     }
 
 
-def measure(n_frames: int = 2000, seed: int = 0, n_literal: int = 5, crb_trials: int = 300) -> dict[str, Any]:
-    """Measure on one core in a child process (see the module docstring); returns the result dict."""
+def _measure_pool_here(n_frames: int, seed: int) -> dict[str, Any]:
+    """The fast beamformer with numpy's default BLAS thread pool (no limits, no pinning): median/p99 ms."""
+    import time
+
+    import numpy as np
+
+    from radareye.config import default_config
+    from radareye.dsp.beamform import Beamformer, default_grid
+    from radareye.dsp.threads import blas_threads
+    from radareye.dsp.types import MountGeometry
+
+    cfg = default_config()
+    bf = Beamformer(cfg, default_grid(cfg, MountGeometry(**GEOMETRY)))
+    rng = np.random.default_rng(seed)
+    r = (
+        rng.standard_normal((cfg.num_rx, cfg.num_samples)) + 1j * rng.standard_normal((cfg.num_rx, cfg.num_samples))
+    ).astype(np.complex64)
+    for _ in range(8):
+        bf.power(r)
+    t = []
+    for _ in range(n_frames):
+        t0 = time.perf_counter()
+        bf.power(r)
+        t.append(time.perf_counter() - t0)
+    return {
+        "beamform_pool_ms": _percentile_ms(t, 50),
+        "beamform_pool_p99_ms": _percentile_ms(t, 99),
+        "blas_pool_threads": blas_threads(),
+    }
+
+
+def _run_child(code: str, env: dict[str, str]) -> dict[str, Any]:
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"latency_dsp child failed (rc {proc.returncode}):\n{proc.stderr.strip()}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def measure(
+    n_frames: int = 2000, seed: int = 0, n_literal: int = 5, crb_trials: int = 300, pool: bool = True
+) -> dict[str, Any]:
+    """Measure on one core in a child process (see the module docstring); returns the result dict.
+
+    ``pool``: also time the fast beamformer in a second child with numpy's default BLAS thread pool
+    (``beamform_pool_ms``, ``beamform_pool_p99_ms``, ``blas_pool_threads``): the cost of not limiting BLAS
+    threads, side by side with ``beamform_ms`` (see :mod:`radareye.dsp.threads`).
+    """
     env = dict(os.environ)
     env.update({v: "1" for v in THREAD_VARS})
     code = (
@@ -138,11 +197,15 @@ def measure(n_frames: int = 2000, seed: int = 0, n_literal: int = 5, crb_trials:
         "from benchmarks.latency_dsp import _measure_here\n"
         f"print(json.dumps(_measure_here({int(n_frames)}, {int(n_literal)}, {int(seed)}, {int(crb_trials)})))\n"
     )
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"latency_dsp child failed (rc {proc.returncode}):\n{proc.stderr.strip()}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    res = _run_child(code, env)
+    if pool:
+        env_pool = {k: v for k, v in os.environ.items() if k not in THREAD_VARS}
+        code_pool = (
+            "import json\nfrom benchmarks.latency_dsp import _measure_pool_here\n"
+            f"print(json.dumps(_measure_pool_here({int(n_frames)}, {int(seed)})))\n"
+        )
+        res.update(_run_child(code_pool, env_pool))
+    return res
 
 
 def format_report(res: dict[str, Any]) -> str:
@@ -154,6 +217,14 @@ def format_report(res: dict[str, Any]) -> str:
         f"  ratio literal/fast  {res['ratio']:10.0f} x   (max rel. error {res['max_rel_err']:.2e})",
         f"  whole frame (combine + spectrum) {res['frame_ms']:.4f} ms median, {res['frame_p99_ms']:.4f} ms p99",
         f"  adaptive clutter update          {res['clutter_adaptive_ms']:.4f} ms median",
+    ]
+    if "beamform_pool_ms" in res:
+        lines.append(
+            f"  fast beamformer, default BLAS pool ({res['blas_pool_threads']} threads, unpinned): "
+            f"{res['beamform_pool_ms']:.4f} ms median, {res['beamform_pool_p99_ms']:.4f} ms p99 "
+            f"({res['beamform_pool_ms'] / res['beamform_ms']:.1f}x the one-thread time)"
+        )
+    lines += [
         "range refinement vs the Cramer-Rao bound (one reflector, white noise, rho over rx x samples):",
         "  method  SNR[dB]   std[mm]   CRB[mm]  std/CRB  bias[mm]  phase CRB[mm]",
     ]

@@ -94,7 +94,7 @@ def _fit_point_echo(
     r_common = refine_range_ml(xw, f, range0_m)
     if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
         r_common = float(range0_m)
-    r_m = refine_range_ml_rows(xw, f, r_common, n_iter=3)
+    r_m = refine_range_ml_rows(xw, f, r_common, n_iter=2)
     r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)  # per antenna only the array term (mm)
     steer = np.exp(4j * np.pi * f[None, :] * r_m[:, None] / C_M_PER_S)
     amp = (np.conj(steer) * xw).sum(axis=1) / w.sum()
