@@ -190,13 +190,16 @@ def headline_table(summary: dict[str, Any]) -> str:
     def f(v: Any, fmt: str = ".3f") -> str:
         return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, fmt)
 
+    prov = summary.get("provenance", {})
+    commit = (prov.get("git_commit") or "?")[:10] + ("+dirty" if prov.get("git_dirty") else "")
     lines = [
-        f"suite {summary.get('suite')} ({summary.get('provenance', {}).get('git_commit', '?')[:10]}): "
-        "errors in cm, latency = raw ADC frame -> level per update",
+        f"suite {summary.get('suite')} at {commit}, {prov.get('utc', '?')}, executor {prov.get('executor', '?')}: "
+        "errors in cm (pooled over every frame of the group's trials), latency = raw ADC frame -> level per "
+        "update, one core",
         "",
         "| tracker | static median | static p95 | pour median | pour p95 | pour max | pour lock loss "
-        "| latency median [ms] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| pour re-acquire max [s] | latency median [ms] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name in summary.get("trackers", []):
         s, p = static.get(name, {}), pour.get(name, {})
@@ -205,9 +208,9 @@ def headline_table(summary: dict[str, Any]) -> str:
         lines.append(
             f"| {name} | {f(s.get('median_err_cm'))} | {f(s.get('p95_err_cm'))} | {f(p.get('median_err_cm'))} | "
             f"{f(p.get('p95_err_cm'))} | {f(p.get('max_err_cm'), '.2f')} | {f(p.get('lock_loss_frac'), '.1%')} | "
-            f"{f(lat, '.3f')} |"
+            f"{f(p.get('reacquire_max_s'), '.2f')} | {f(lat, '.3f')} |"
         )
     skipped = summary.get("skipped_trackers") or {}
     for name, why in skipped.items():
-        lines.append(f"| {name} | skipped: {why} |||||||")
+        lines.append(f"| {name} | skipped: {why} ||||||||")
     return "\n".join(lines)
