@@ -156,7 +156,13 @@ class EspritStage(MeasureStage):
         n_iter: Gauss-Newton steps.
         use_static: use the learned clutter model (False: every echo is free; ``learn_static`` still learns).
         clutter_drift: relative amplitude change of a static echo allowed by the prior (1 sigma).
-        merge_bins: a free pole closer than this to a clutter pole [bins] is taken as that clutter changing.
+        merge_bins: a free pole closer than this to a clutter pole [bins] may be that clutter echo changing:
+            both hypotheses are fitted and the data decide (AIC).
+        min_sep_bins: free poles closer than this [bins] are merged (no two echoes are resolved closer).
+        drop_snr: a released clutter echo whose fitted integrated SNR (K * sum_m |a_m|^2 / sigma^2, linear)
+            is below this is left out of the model for the frame (it has vanished).
+        min_snr: free echoes with a fitted integrated SNR below this (linear) are not reported.
+        seed_bins: a free pole is added at the prior when no initial pole is this close to it [bins].
         release_sigma: a clutter echo whose amplitude leaves the prior by more than this many sigma is
             reported with label "echo".
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
@@ -175,7 +181,11 @@ class EspritStage(MeasureStage):
         n_iter: int = 4,
         use_static: bool = True,
         clutter_drift: float = 0.05,
-        merge_bins: float = 0.12,
+        merge_bins: float = 0.15,
+        min_sep_bins: float = 0.08,
+        drop_snr: float = 25.0,
+        min_snr: float = 10.0,
+        seed_bins: float = 0.25,
         release_sigma: float = 5.0,
         spacing_m: float | None = None,
     ) -> None:
@@ -189,8 +199,13 @@ class EspritStage(MeasureStage):
         self.use_static = bool(use_static)
         self.clutter_drift = float(clutter_drift)
         self.merge_bins = float(merge_bins)
+        self.min_sep_bins = float(min_sep_bins)
+        self.drop_snr = float(drop_snr)
+        self.min_snr = float(min_snr)
+        self.seed_bins = float(seed_bins)
         self.release_sigma = float(release_sigma)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
+        self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
         if self.max_order < 1:
             raise MeasureError(f"EspritStage: max_order must be >= 1, got {max_order}")
@@ -203,6 +218,7 @@ class EspritStage(MeasureStage):
         self.beta = 4.0 * math.pi * cfg.slope_hz_per_s / (C_M_PER_S * cfg.sample_rate_hz)
         self.bin_m = cfg.range_resolution_m
         self.bin_omega = 2.0 * math.pi / n_k
+        self._kappa = self.beta * self.spacing_m / 2.0  # pole shift per antenna per unit sin(angle)
         lo, hi = self.range_window
         self.omega_c = self.beta * 0.5 * (lo + hi)
         half_bins = 0.5 * (hi - lo) / self.bin_m + float(guard_bins)
@@ -239,9 +255,19 @@ class EspritStage(MeasureStage):
         # one product gives both branches; value and derivative columns of the model in one product
         self._proj = np.ascontiguousarray(np.concatenate([self._fdec, self._basis_c], axis=1))
         self._basis2 = np.ascontiguousarray(np.concatenate([self._basis_c, (1j * k)[:, None] * self._basis_c], axis=1))
+        # tables of the model column and its derivatives over the band (see _columns)
+        self._tab_h = self.bin_omega / 128.0
+        span = (half_bins + 2.0) * self.bin_omega
+        self._tab_w0 = self.omega_c - span
+        self._tab_n = int(math.ceil(2.0 * span / self._tab_h)) + 1
+        grid_w = self._tab_w0 + self._tab_h * np.arange(self._tab_n)
+        e = np.exp(1j * np.outer(grid_w, k))
+        self._tab = np.stack([e @ self._basis_c, (e * (1j * k)) @ self._basis_c, (e * (-(k**2))) @ self._basis_c])
         self.static: StaticModel | None = None
         self._static_omega = np.zeros(0)
-        self._static_dec = np.zeros((0, n_dec), dtype=np.complex128)
+        self._static_sin = np.zeros(0)
+        self._static_dec = np.zeros((self.n_rx, 0, n_dec), dtype=np.complex128)
+        self._static_cols = np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128)
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -251,13 +277,39 @@ class EspritStage(MeasureStage):
     def _range_to_omega(self, range_m: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
         return self.beta * (range_m - 0.25 * (self.n_rx - 1) * self.spacing_m * sin_phi)
 
-    def _columns(self, omega: np.ndarray, deriv: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """Model columns in the basis: v_p = e(omega_p) @ conj(basis), complex [P, n_basis] (and d/domega)."""
-        e = np.exp(1j * np.outer(omega, self._k))
+    def _columns(self, omega: np.ndarray, sin_phi: np.ndarray, deriv: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """Model columns in the basis for echoes with array-centre poles ``omega`` [P] and ``sin_phi`` [P]:
+        antenna m sees the pole omega - (m - (M-1)/2) * beta * d * sin(phi) / 2 (the wideband array term).
+
+        Evaluated by cubic Hermite interpolation of tables of e(omega) @ conj(basis) and its first two
+        derivatives on a grid of 1/128 range bin over the band (relative error < 1e-7, far below noise),
+        which avoids K-point exponentials and products in the Gauss-Newton loop.
+
+        Returns:
+            v: complex [M, n_basis, P], v[m, :, p] = e(omega_{p,m}) @ conj(basis); and its derivative
+            w.r.t. omega_p (same shape) when ``deriv``.
+        """
+        w = (omega[None, :] - self._m_c[:, None] * (self._kappa * sin_phi)[None, :]).ravel()  # [M*P]
+        t = np.clip((w - self._tab_w0) / self._tab_h, 0.0, self._tab_n - 1.000001)
+        i = t.astype(np.int64)
+        s = (t - i)[:, None]
+        s2 = s * s
+        s3 = s2 * s
+        h00, h10, h01, h11 = (
+            2 * s3 - 3 * s2 + 1,
+            (s3 - 2 * s2 + s) * self._tab_h,
+            3 * s2 - 2 * s3,
+            (s3 - s2) * self._tab_h,
+        )
+        t0, t1 = self._tab[0], self._tab[1]
+        v = h00 * t0[i] + h10 * t1[i] + h01 * t0[i + 1] + h11 * t1[i + 1]  # [M*P, n_basis]
+        n_p = omega.shape[0]
+        v = v.reshape(self.n_rx, n_p, self.n_basis).transpose(0, 2, 1)
         if not deriv:
-            return e @ self._basis_c, None
-        vv = e @ self._basis2
-        return vv[:, : self.n_basis], vv[:, self.n_basis :]
+            return v, None
+        t2 = self._tab[2]
+        dv = h00 * t1[i] + h10 * t2[i] + h01 * t1[i + 1] + h11 * t2[i + 1]
+        return v, dv.reshape(self.n_rx, n_p, self.n_basis).transpose(0, 2, 1)
 
     def _sin_phi(self, amps: np.ndarray) -> np.ndarray:
         """sin(angle) of each echo from its per-antenna amplitudes [P, M]: the phase step between
@@ -272,71 +324,90 @@ class EspritStage(MeasureStage):
         yb: np.ndarray,
         omega_free: np.ndarray,
         omega_fix: np.ndarray,
+        sin_fix: np.ndarray,
         prior_mean: np.ndarray,
         prior_w: np.ndarray,
         noise_var: float | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
         """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes).
+
+        The free echoes' angles are re-estimated from their amplitudes after every step (they enter the
+        model only through the small per-antenna pole shift).
 
         Args:
             yb: complex [M, n_basis], the frame in the basis.
-            omega_free: float [P] initial free poles [rad/sample].
-            omega_fix: float [Q] fixed (clutter) poles.
+            omega_free: float [P] initial free array-centre poles [rad/sample].
+            omega_fix: float [Q] fixed (clutter) poles; sin_fix: float [Q] their sin(angle).
             prior_mean: complex [Q, M] prior means of the fixed echoes' amplitudes.
             prior_w: float [Q], sqrt of the prior precision relative to the noise (sigma / sigma_prior);
                 0 leaves an amplitude free.
             noise_var: noise power per sample, or None to estimate it from the residual.
         Returns:
-            (omega_free [P], amps_free [P, M], amps_fix [Q, M], noise_var, omega_std [P]).
+            (omega_free [P], sin_phi_free [P], amps_free [P, M], amps_fix [Q, M], noise_var, omega_std [P]).
         """
         q = omega_fix.shape[0]
         p = omega_free.shape[0]
         nb = self.n_basis
-        b = np.concatenate([yb.T, prior_w[:, None] * prior_mean], axis=0)  # [n_basis + Q, M]
-        a = np.zeros((nb + q, q + p), dtype=np.complex128)  # model matrix, fixed columns first
+        n_m = self.n_rx
+        b = np.zeros((n_m, nb + q, 1), dtype=np.complex128)  # per antenna: data, then prior rows
+        b[:, :nb, 0] = yb
+        b[:, nb:, 0] = (prior_w[:, None] * prior_mean).T
+        a = np.zeros((n_m, nb + q, q + p), dtype=np.complex128)  # model matrices, fixed columns first
         if q:
-            a[:nb, :q] = self._columns(omega_fix, False)[0].T
-            a[nb + np.arange(q), np.arange(q)] = prior_w
+            cached = self._static_cols
+            same = cached.shape[2] == q and np.array_equal(omega_fix, self._static_omega)
+            a[:, :nb, :q] = cached if same else self._columns(omega_fix, sin_fix, False)[0]
+            a[:, nb + np.arange(q), np.arange(q)] = prior_w
         om = omega_free.astype(np.float64).copy()
+        sp = np.zeros(p)
         step_max = 0.5 * self.bin_omega
         tol = 1e-4 * self.bin_omega
         gram_j = None
-        for it in range(self.n_iter + 1):
+        rhs = np.zeros((n_m, nb + q, 1 + p), dtype=np.complex128)  # [data | d(model)/d(omega)] per antenna
+        rhs[:, :, :1] = b
+        dvt = rhs[:, :, 1:]
+        best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # cost, poles, sin, step
+        final = p == 0
+        for it in range(self.n_iter + 2):
             if p:
-                v_free, dv = self._columns(om, True)
-                a[:nb, q:] = v_free.T
-            ah = a.conj().T
-            if p == 0 or it == self.n_iter:
-                coef = _solve_pd(ah @ a, ah @ b)  # [Q+P, M]
-                res = b - a @ coef
+                v_free, dv = self._columns(om, sp, True)
+                a[:, :nb, q:] = v_free
+                dvt[:, :nb] = dv
+            ah = a.conj().transpose(0, 2, 1)
+            sol = np.linalg.solve(ah @ a, ah @ rhs)  # [M, Q+P, 1+P]
+            coef = sol[:, :, 0]
+            res = b[:, :, 0] - (a @ coef[:, :, None])[:, :, 0]
+            if final:
                 break
-            # Kaufman Jacobian of the residual w.r.t. the free poles: P_perp (dv_p coef_p,m), [rows, M, P];
-            # the amplitudes and the projection come from one solve with the normal matrix
-            dvt = np.zeros((nb + q, p), dtype=np.complex128)
-            dvt[:nb] = dv.T
-            sol = _solve_pd(ah @ a, ah @ np.concatenate([b, dvt], axis=1))
-            coef = sol[:, : self.n_rx]
-            res = b - a @ coef
-            # J[(r, m), p] = pdv[r, p] * c[p, m] with pdv = P_perp dv: its normal matrix and gradient factor
-            pdv = dvt - a @ sol[:, self.n_rx :]  # [rows, P]
-            c = coef[q:]  # [P, M]
-            gram_j = np.real((pdv.conj().T @ pdv) * (c.conj() @ c.T))
-            grad = np.real(np.sum(c.conj() * (pdv.conj().T @ res), axis=1))
+            cost = float(np.sum(np.abs(res) ** 2))
+            if best is not None and cost > best[0]:
+                # the step overshot (poles a fraction of a bin apart): back off half-way from the best point
+                step = 0.5 * best[3]
+                best = (best[0], best[1], best[2], step)
+                om, sp = best[1] + step, best[2]
+                final = it >= self.n_iter or np.max(np.abs(step)) < tol
+                if final:
+                    om = best[1]
+                continue
+            # Kaufman Jacobian J[(m, r), p] = pdv[m, r, p] * c[m, p], pdv = P_perp dv per antenna
+            pdv = dvt - a @ sol[:, :, 1:]
+            c = coef[:, q:]  # [M, P]
+            pdv_h = pdv.conj().transpose(0, 2, 1)
+            gram_j = np.real(np.sum((pdv_h @ pdv) * (c.conj()[:, :, None] * c[:, None, :]), axis=0))
+            grad = np.real(np.sum((pdv_h @ res[:, :, None])[:, :, 0] * c.conj(), axis=0))
             delta = _solve_pd(gram_j, grad)
             if not np.all(np.isfinite(delta)):
                 break
-            delta = np.clip(delta, -step_max, step_max)
-            om = om + delta
-            if np.max(np.abs(delta)) < tol:
-                # converged: one more pass updates the amplitudes at the final poles
-                v_free, _ = self._columns(om, False)
-                a[:nb, q:] = v_free.T
-                ah = a.conj().T
-                coef = _solve_pd(ah @ a, ah @ b)
-                res = b - a @ coef
-                break
-        dof = max(yb.size - (q + p) * self.n_rx - p, 1)
-        rss = float(np.sum(np.abs(res[:nb]) ** 2))
+            step = delta * min(1.0, step_max / max(float(np.max(np.abs(delta))), 1e-300))
+            best = (cost, om.copy(), sp.copy(), step)
+            om = om + step
+            sp = self._sin_phi(c.T)
+            final = it >= self.n_iter - 1 or np.max(np.abs(step)) < tol
+        res_all = b[:, :, 0] - (a @ coef[:, :, None])[:, :, 0]
+        res = res_all[:, :nb]
+        self._last_cost = float(np.sum(np.abs(res_all) ** 2))  # data misfit + prior penalty (times sigma^2)
+        dof = max(yb.size - (q + p) * n_m - p, 1)
+        rss = float(np.sum(np.abs(res) ** 2))
         nv = rss / dof if noise_var is None else float(noise_var)
         om_std = np.full(p, math.nan)
         if p and gram_j is not None:
@@ -344,7 +415,10 @@ class EspritStage(MeasureStage):
                 om_std = np.sqrt(np.maximum(np.diag(np.linalg.inv(gram_j)), 0.0) * nv / 2.0)
             except np.linalg.LinAlgError:
                 pass
-        return om, coef[q:], coef[:q], nv, om_std
+        amps = coef.T  # [Q+P, M]
+        if p:
+            sp = self._sin_phi(amps[q:])
+        return om, sp, amps[q:], amps[:q], nv, om_std
 
     def _in_band(self, omega: np.ndarray) -> np.ndarray:
         lo, hi = self.range_window
@@ -356,14 +430,54 @@ class EspritStage(MeasureStage):
         """ESPRIT poles [rad/sample] inside the window from the decimated samples y [M, n_dec]."""
         z = esprit_poles(y, None, max_order)
         omega = self.omega_c + np.angle(z) / self.decimation
-        return np.sort(omega[self._in_band(omega)])
+        return self._merge(np.sort(omega[self._in_band(omega)]))
+
+    def _seed(self, omega: np.ndarray, prior_range_m: float | None) -> np.ndarray:
+        """Add a free pole at the prior when no initial pole lies within ``seed_bins`` of it (ESPRIT on one
+        frame can merge two echoes a fraction of a bin apart); a seed that finds no echo is pruned later."""
+        if prior_range_m is None or not math.isfinite(prior_range_m):
+            return omega
+        w_p = self.beta * float(prior_range_m)
+        if omega.shape[0] and np.min(np.abs(omega - w_p)) <= self.seed_bins * self.bin_omega:
+            return omega
+        return np.sort(np.append(omega, w_p))
+
+    def _prune(
+        self, fit: tuple, yb: np.ndarray, om_c: np.ndarray, sin_c: np.ndarray, mean_c: np.ndarray, w_c: np.ndarray
+    ) -> tuple:
+        """Drop free echoes whose integrated SNR (K * sum_m |a_m|^2 / sigma^2) is below ``min_snr`` and refit."""
+        om, _, amps, _, nv, _ = fit
+        if om.shape[0] == 0:
+            return fit
+        snr = self.n_k * np.sum(np.abs(amps) ** 2, axis=1) / max(nv, 1e-300)
+        weak = snr < self.min_snr
+        if not weak.any():
+            return fit
+        return self._fit(yb, om[~weak], om_c, sin_c, mean_c, w_c, None)
+
+    def _merge(self, omega: np.ndarray) -> np.ndarray:
+        """Sorted poles with neighbours closer than ``min_sep_bins`` merged into their mean: an echo seen
+        from an angle has slightly different poles on the antennas (the wideband array term), which ESPRIT's
+        common-pole model can split into a close pair."""
+        if omega.shape[0] < 2:
+            return omega
+        gap = self.min_sep_bins * self.bin_omega
+        groups = np.concatenate([[0], np.cumsum(np.diff(omega) > gap)])
+        if groups[-1] == omega.shape[0] - 1:
+            return omega
+        return np.array([omega[groups == g].mean() for g in range(groups[-1] + 1)])
 
     def _candidates(
-        self, omega: np.ndarray, amps: np.ndarray, om_std: np.ndarray, noise_var: float, labels: list[str]
+        self,
+        omega: np.ndarray,
+        sin_phi: np.ndarray,
+        amps: np.ndarray,
+        om_std: np.ndarray,
+        noise_var: float,
+        labels: list[str],
     ) -> list[Candidate]:
         if omega.shape[0] == 0:
             return []
-        sin_phi = self._sin_phi(amps)
         rng_m = self._omega_to_range(omega, sin_phi).tolist()
         steer = np.exp(1j * self._steer_phase * sin_phi[:, None])  # removes the array phase of each echo
         a_mean = np.mean(amps * steer, axis=1)
@@ -379,7 +493,9 @@ class EspritStage(MeasureStage):
     def reset(self) -> None:
         self.static = None
         self._static_omega = np.zeros(0)
-        self._static_dec = np.zeros((0, self.n_dec), dtype=np.complex128)
+        self._static_sin = np.zeros(0)
+        self._static_dec = np.zeros((self.n_rx, 0, self.n_dec), dtype=np.complex128)
+        self._static_cols = np.zeros((self.n_rx, self.n_basis, 0), dtype=np.complex128)
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -395,14 +511,13 @@ class EspritStage(MeasureStage):
         xs = np.stack([check_r(self.cfg, s) for s in spectra]).astype(np.complex128)  # [T, M, K]
         n_t = xs.shape[0]
         mean = xs.mean(axis=0)
-        yb_all = xs @ self._basis_c  # [T, M, n_basis]
+        yb_all = (xs.reshape(-1, self.n_k) @ self._basis_c).reshape(n_t, self.n_rx, self.n_basis)
         yb_mean = yb_all.mean(axis=0)
         noise_var = float(np.mean(np.abs(yb_all - yb_mean) ** 2) * n_t / (n_t - 1))
         omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order)
         none = np.zeros(0)
         empty = np.zeros((0, self.n_rx), dtype=np.complex128)
-        om, amps, _, _, _ = self._fit(yb_mean, omega0, none, empty, none, noise_var / n_t)
-        sin_phi = self._sin_phi(amps) if amps.shape[0] else np.zeros(0)
+        om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, noise_var / n_t)
         ranges = self._omega_to_range(om, sin_phi)
         keep = np.ones(om.shape[0], dtype=bool)
         if surface_range_m is not None and om.shape[0]:
@@ -410,9 +525,10 @@ class EspritStage(MeasureStage):
         om, amps, sin_phi, ranges = om[keep], amps[keep], sin_phi[keep], ranges[keep]
         # amplitude spread over the frames, the poles held fixed
         if om.shape[0]:
-            v = self._columns(om, False)[0]  # [Q, n_basis]
-            coef = np.linalg.lstsq(v.T, yb_all.transpose(2, 0, 1).reshape(self.n_basis, -1), rcond=None)[0]
-            coef = coef.reshape(om.shape[0], n_t, self.n_rx)
+            v = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
+            coef = np.stack(
+                [np.linalg.lstsq(v[m], yb_all[:, m, :].T, rcond=None)[0] for m in range(self.n_rx)], axis=2
+            )  # [Q, T, M]
             amp_std = np.sqrt(np.mean(np.abs(coef - coef.mean(axis=1, keepdims=True)) ** 2, axis=(1, 2)))
         else:
             amp_std = np.zeros(0)
@@ -426,7 +542,10 @@ class EspritStage(MeasureStage):
             surface_range_m=math.nan if surface_range_m is None else float(surface_range_m),
         )
         self._static_omega = om
-        self._static_dec = np.exp(1j * np.outer(om, self._k)) @ self._fdec  # [Q, n_dec]
+        self._static_sin = sin_phi
+        w = om[None, :] - self._m_c[:, None] * self._kappa * sin_phi[None, :]  # [M, Q]
+        self._static_dec = np.exp(1j * w[:, :, None] * self._k) @ self._fdec  # [M, Q, n_dec]
+        self._static_cols = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
         return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
@@ -440,40 +559,72 @@ class EspritStage(MeasureStage):
         yb = both[:, self.n_dec :]  # the frame in the band basis [M, n_basis] (least squares)
         st = self.static if self.use_static else None
         if st is None or st.size == 0:
-            omega0 = self._initial_poles(y, self.max_order)
-            if omega0.shape[0] == 0 and prior_range_m is not None:
-                omega0 = np.array([self.beta * prior_range_m])
+            omega0 = self._seed(self._initial_poles(y, self.max_order), prior_range_m)
             none = np.zeros(0)
-            om, amps, _, nv, om_std = self._fit(yb, omega0, none, np.zeros((0, self.n_rx), dtype=complex), none, None)
-            return self._candidates(om, amps, om_std, nv, ["echo"] * om.shape[0])
+            empty = np.zeros((0, self.n_rx), dtype=complex)
+            fit = self._fit(yb, omega0, none, none, empty, none, None)
+            om, sp, amps, _, nv, om_std = self._prune(fit, yb, none, none, empty, none)
+            return self._candidates(om, sp, amps, om_std, nv, ["echo"] * om.shape[0])
 
         om_c = self._static_omega
         # initial free poles: ESPRIT on the frame minus the mean clutter (used for the start only)
-        omega0 = self._initial_poles(y - st.amplitudes.T @ self._static_dec, self.max_order)
+        y0 = y - np.einsum("qm,mqn->mn", st.amplitudes, self._static_dec)
+        omega0 = self._initial_poles(y0, self.max_order)
         gap = self.merge_bins * self.bin_omega
-        released = np.zeros(om_c.shape[0], dtype=bool)
-        kept = []
-        for w in omega0:
-            dist = np.abs(om_c - w)
-            j = int(np.argmin(dist))
-            if dist[j] < gap:
-                released[j] = True
-            else:
-                kept.append(w)
-        omega0 = np.asarray(kept, dtype=np.float64)
-        if prior_range_m is not None:
-            w_p = self.beta * float(prior_range_m)
-            if omega0.shape[0] == 0 or np.min(np.abs(omega0 - w_p)) > 0.5 * self.bin_omega:
-                if np.min(np.abs(om_c - w_p)) >= gap:
-                    omega0 = np.sort(np.append(omega0, w_p))[: self.max_order + 1]
-        nv0 = st.noise_var
+        omega0 = self._seed(omega0, prior_range_m)
         sig_prior = np.sqrt(st.amplitude_std**2 + (self.clutter_drift * np.abs(st.amplitudes).mean(axis=1)) ** 2)
-        prior_w = np.where(released, 0.0, math.sqrt(nv0) / np.maximum(sig_prior, 1e-30))
-        om, amps, amps_c, nv, om_std = self._fit(yb, omega0, om_c, st.amplitudes, prior_w, None)
-        dev = np.sqrt(np.mean(np.abs(amps_c - st.amplitudes) ** 2, axis=1)) / np.maximum(sig_prior, 1e-30)
-        changed = released | (dev > self.release_sigma)
+        w_prior = math.sqrt(st.noise_var) / np.maximum(sig_prior, 1e-30)
+        n_q = om_c.shape[0]
+        # H0: every static echo as learned (amplitudes held by the prior), all free poles
+        keep_c = np.ones(n_q, dtype=bool)
+        released = np.zeros(n_q, dtype=bool)
+        sin_c = self._static_sin
+        fit = self._prune(
+            self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None), yb, om_c, sin_c, st.amplitudes, w_prior
+        )
+        misfit = self._last_cost / st.noise_var
+        cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
+        # H1: the static scene changed (the bottom covered by the liquid, the rim wetted, something moved):
+        # the free poles come from ESPRIT on the raw frame, those on a static echo are that echo, every
+        # static echo's amplitude is released and an echo that has vanished leaves the model. Tried when H0
+        # looks wrong: a free pole sits on a static echo, the misfit is too large for noise, or no free echo
+        # is near the prior. The data decide: penalized misfit + 2 per real parameter (AIC).
+        dof = yb.size
+        om_free0 = fit[0]
+        near = (
+            np.min(np.abs(omega0[:, None] - om_c[None, :]), axis=1) < gap
+            if omega0.shape[0]
+            else np.zeros(0, dtype=bool)
+        )
+        lost = prior_range_m is not None and (
+            om_free0.shape[0] == 0
+            or np.min(np.abs(om_free0 - self.beta * float(prior_range_m))) > self.seed_bins * self.bin_omega
+        )
+        if near.any() or lost or misfit > dof + 4.0 * math.sqrt(2.0 * dof):
+            raw = self._initial_poles(y, self.max_order)
+            on_c = np.min(np.abs(raw[:, None] - om_c[None, :]), axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
+            om1 = self._seed(raw[~on_c], prior_range_m)
+            rel1 = np.ones(n_q, dtype=bool)
+            w1 = np.zeros(n_q)
+            fit1 = self._prune(
+                self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1
+            )
+            snr_c = self.n_k * np.sum(np.abs(fit1[3]) ** 2, axis=1) / st.noise_var
+            keep1 = snr_c >= self.drop_snr
+            if not keep1.all():
+                fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
+            cost1 = self._last_cost / st.noise_var + 2.0 * (
+                fit1[0].shape[0] * (1 + 2 * self.n_rx) + int(keep1.sum()) * 2 * self.n_rx
+            )
+            if cost1 < cost:
+                fit, keep_c, released = fit1, keep1, rel1
+        om_k, sin_k, mean_k = om_c[keep_c], self._static_sin[keep_c], st.amplitudes[keep_c]
+        om, sp, amps, amps_c, nv, om_std = fit
+        dev = np.sqrt(np.mean(np.abs(amps_c - mean_k) ** 2, axis=1)) / np.maximum(sig_prior[keep_c], 1e-30)
+        changed = released[keep_c] | (dev > self.release_sigma)
         labels = ["echo"] * om.shape[0] + ["echo" if c else "clutter" for c in changed]
-        all_om = np.concatenate([om, om_c])
+        all_om = np.concatenate([om, om_k])
+        all_sp = np.concatenate([sp, sin_k])
         all_amp = np.concatenate([amps, amps_c], axis=0)
-        all_std = np.concatenate([om_std, np.full(om_c.shape[0], math.nan)])
-        return self._candidates(all_om, all_amp, all_std, nv, labels)
+        all_std = np.concatenate([om_std, np.full(om_k.shape[0], math.nan)])
+        return self._candidates(all_om, all_sp, all_amp, all_std, nv, labels)

@@ -1,0 +1,128 @@
+"""Every registered measurement stage on closed-form signals; the registry and the tracker adapter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from radareye.config import default_config
+from radareye.dsp.beamform import Beamformer, make_grid
+from radareye.dsp.types import Spectrum
+from radareye.measure import (
+    STAGES,
+    Candidate,
+    MeasureError,
+    make_stage,
+    stage_names,
+    surface_candidate,
+    surface_range_m,
+)
+
+C = 299_792_458.0
+CFG = default_config()
+BIN_M = CFG.range_resolution_m
+GRID = make_grid((-0.4, 0.4), (0.20, 0.42), 16, 64)
+BF = Beamformer(CFG, GRID)
+
+
+def frame(echoes: list[tuple[float, complex, float]], snr_db: float, rng: np.random.Generator, index: int = 0):
+    """Closed-form frame: r[m, k] = sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) + white noise, the noise
+    set for an integrated SNR of ``snr_db`` relative to a unit echo; spectrum from the dsp beamformer."""
+    f = np.asarray(CFG.freqs_hz)[None, :]
+    m = np.arange(CFG.num_rx)[:, None]
+    d = C / CFG.center_freq_hz / 2.0
+    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
+    for r_m, amp, ang in echoes:
+        x += amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
+    sigma = math.sqrt(CFG.num_rx * CFG.num_samples / 10 ** (snr_db / 10))
+    x += sigma / math.sqrt(2) * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+    r = x.astype(np.complex64)
+    return Spectrum(power=BF.power(r), grid=GRID, r=r, frame_index=index)
+
+
+def test_registry_lists_the_stages() -> None:
+    names = stage_names()
+    for n in ("peak", "zoom", "ml", "phase", "esprit", "esprit-free"):
+        assert n in names
+    assert set(names) == set(STAGES)
+    with pytest.raises(KeyError, match="unknown measurement stage"):
+        make_stage("nope", CFG, GRID)
+
+
+@pytest.mark.parametrize("name", stage_names())
+def test_every_stage_finds_a_single_echo(name: str) -> None:
+    """One echo at 30 dB, off-grid, seen from 0.15 rad: every stage within 2 mm over 10 frames (median)."""
+    stage = make_stage(name, CFG, GRID)
+    assert stage.name == name
+    rng = np.random.default_rng(1)
+    r_s = 0.3137
+    stage.learn_static([frame([(r_s, 1.0, 0.15)], 30, rng, i) for i in range(4)], surface_range_m=r_s)
+    errs = []
+    for i in range(10):
+        cands = stage.measure(frame([(r_s, 1.0, 0.15)], 30, rng, i), r_s + 0.002)
+        assert cands and all(isinstance(c, Candidate) for c in cands)
+        best = surface_candidate(cands, r_s + 0.002)
+        assert best is not None and best.label == "surface"
+        errs.append(abs(best.range_m - r_s))
+    assert np.median(errs) < 2e-3
+
+
+def test_zoom_and_ml_refine_beyond_the_grid() -> None:
+    """Single echo at 40 dB: zoom / ML errors well below the grid's 3.5 mm range step; ML near the bound."""
+    rng = np.random.default_rng(2)
+    stages = {n: make_stage(n, CFG, GRID) for n in ("peak", "zoom", "ml")}
+    errs: dict[str, list[float]] = {n: [] for n in stages}
+    for _ in range(40):
+        r_s = 0.30 + rng.uniform(-0.5, 0.5) * BIN_M
+        spec = frame([(r_s, np.exp(2j * np.pi * rng.uniform()), 0.0)], 40, rng)
+        for n, st in stages.items():
+            errs[n].append(st.measure(spec, r_s)[0].range_m - r_s)
+    bound = C / (4 * math.pi * CFG.sampled_bandwidth_hz) * math.sqrt(6 / 10**4)
+    assert np.std(errs["ml"]) < 1.5 * bound
+    assert np.std(errs["zoom"]) < 3 * bound
+
+
+def test_phase_stage_follows_a_slow_surface_below_the_frequency_bound() -> None:
+    """A surface rising 0.1 mm per frame at 20 dB: the phase stage's error (after settling) beats the
+    per-frame ML error, which is at the frequency-only bound."""
+    rng = np.random.default_rng(3)
+    phase, ml = make_stage("phase", CFG, GRID), make_stage("ml", CFG, GRID)
+    e_phase, e_ml = [], []
+    for i in range(60):
+        r_s = 0.32 - 1e-4 * i
+        spec = frame([(r_s, 1.0, 0.0)], 20, rng, i)
+        p = phase.measure(spec, r_s)[0].range_m
+        q = ml.measure(spec, r_s)[0].range_m
+        if i >= 20:
+            e_phase.append(p - r_s)
+            e_ml.append(q - r_s)
+    assert np.sqrt(np.mean(np.square(e_phase))) < 0.7 * np.sqrt(np.mean(np.square(e_ml)))
+    phase.reset()
+    assert phase.measure(frame([(0.3, 1.0, 0.0)], 30, rng), 0.3)
+
+
+def test_surface_adapter() -> None:
+    c = [
+        Candidate(0.30, 0.0, 1.0, label="clutter"),
+        Candidate(0.31, 0.0, 0.5),
+        Candidate(0.35, 0.0, 2.0),
+    ]
+    assert surface_candidate(c, 0.305).range_m == 0.31
+    assert surface_candidate(c, None).range_m == 0.35  # strongest non-clutter
+    assert surface_candidate(c, 0.2, max_distance_m=0.05) is None
+    assert surface_candidate([c[0]], 0.3) is None
+    stage = make_stage("ml", CFG, GRID)
+    spec = frame([(0.33, 1.0, 0.0)], 40, np.random.default_rng(0))
+    assert abs(surface_range_m(stage, spec, 0.33) - 0.33) < 1e-3
+    assert math.isnan(surface_range_m(stage, spec, 0.33, max_distance_m=-1.0))
+
+
+def test_peak_stages_need_a_grid_and_matching_spectra() -> None:
+    with pytest.raises(MeasureError, match="grid"):
+        make_stage("peak", CFG)
+    stage = make_stage("peak", CFG, GRID)
+    bad = Spectrum(power=np.zeros((3, 3), np.float32), grid=GRID, r=np.zeros((4, 256), np.complex64))
+    with pytest.raises(MeasureError, match="shape"):
+        stage.measure(bad)
