@@ -28,7 +28,7 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenes" / "scenarios"
 
 LIQUID_NAMES = ("water", "milk", "juice", "oil")
 CONTAINER_MATERIALS = ("glass", "pet", "pp")
-TILT_PROFILES = ("linear", "smooth")
+TILT_PROFILES = ("linear", "smooth", "flow")
 #: Least time [s] a pour scenario runs after the retreat ends (duration_s is raised to fit the plan).
 SETTLE_S = 0.3
 
@@ -83,8 +83,9 @@ class PourPlan:
 
     ``kind`` is ``"pour"`` or ``"static"``. For a pour: wait ``start_s``, bring the upright source over the
     target in ``approach_s``, tilt to ``max_tilt_deg`` in ``tilt_s`` (``tilt_profile`` linear: constant
-    rate; smooth: cosine ramp), hold for ``hold_s``, tilt back in ``return_s`` (always a cosine ramp) and
-    retreat in ``retreat_s``.
+    rate; smooth: cosine ramp; flow: constant outflow, which needs the source's geometry and so is shaped by
+    :class:`sim.scene.TiltProfile`, here a cosine ramp), hold for ``hold_s``, tilt back in ``return_s``
+    (always a cosine ramp) and retreat in ``retreat_s``.
     ``lip_offset_m`` is the horizontal distance of the pouring lip from the target axis (towards the arm),
     ``lip_clearance_m`` the least height of the lip above the target rim, ``body_clearance_m`` the least
     height of the source and gripper above the rim wherever they are over the target. ``fill_level_m`` (optional)
@@ -136,7 +137,7 @@ class PourPlan:
 
         def ramp(u: float, smooth: bool = False) -> float:
             u = min(max(u, 0.0), 1.0)
-            return 0.5 - 0.5 * math.cos(math.pi * u) if smooth or self.tilt_profile == "smooth" else u
+            return 0.5 - 0.5 * math.cos(math.pi * u) if smooth or self.tilt_profile != "linear" else u
 
         if t_s < self.tilt_start_s:
             return 0.0

@@ -30,8 +30,7 @@ from string import Template
 
 import numpy as np
 
-from sim.fluid import PourFluid, SourceFlow, TargetLiquid, liquid_props
-from sim.fluid import onset_angle_rad as fluid_onset_rad
+from sim.fluid import PourFluid, SourceFlow, TargetLiquid, lip_volume_m3, liquid_props, onset_angle_rad
 from sim.scenario import PourPlan, Scenario, load_scenario
 from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
 
@@ -75,13 +74,58 @@ def radar_rotation(tilt_deg: float) -> np.ndarray:
     return nominal @ _rot_x(math.radians(tilt_deg))
 
 
+FLOW_ONSET_FRACTION = 0.25  # "flow" profile: share of tilt_s spent reaching the onset angle
+
+
+@functools.lru_cache(maxsize=32)
+def _lip_volume_table(radius_m: float, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tilts [deg] 0..89.95 and the held volumes V_lip [m^3] (strictly decreasing) of a source cup."""
+    deg = np.arange(0.0, 90.0, 0.05)
+    vol = np.array([lip_volume_m3(radius_m, height_m, math.radians(d)) for d in deg])
+    return deg, vol
+
+
+class TiltProfile:
+    """Commanded source tilt [deg] against scenario time [s] for a plan and a source cup.
+
+    ``linear`` and ``smooth`` are :meth:`sim.scenario.PourPlan.tilt_deg_at`. ``flow`` (a constant-flow pour,
+    what a pouring controller does): a cosine ramp to the angle where the liquid reaches the lip in the first
+    ``FLOW_ONSET_FRACTION`` of ``tilt_s``, then the tilt at which the held volume ``V_lip`` falls linearly in
+    time to ``V_lip(max_tilt)``, i.e. a steady quasi-static outflow; hold, return and retreat as the plan.
+    """
+
+    def __init__(self, plan: PourPlan, radius_m: float, height_m: float, volume_m3: float) -> None:
+        self.plan = plan
+        self._flow = plan.tilt_profile == "flow"
+        if self._flow:
+            deg, vol = _lip_volume_table(radius_m, height_m)
+            self._deg_rev, self._vol_rev = deg[::-1], vol[::-1]  # increasing volumes for np.interp
+            self.onset_deg = math.degrees(onset_angle_rad(radius_m, height_m, volume_m3))
+            self._v_on = min(volume_m3, float(vol[0]))
+            self._v_end = lip_volume_m3(radius_m, height_m, math.radians(plan.max_tilt_deg))
+
+    def __call__(self, t_s: float) -> float:
+        plan = self.plan
+        if not self._flow or not (plan.tilt_start_s <= t_s < plan.hold_start_s):
+            return plan.tilt_deg_at(t_s)
+        u = (t_s - plan.tilt_start_s) / plan.tilt_s
+        if self.onset_deg >= plan.max_tilt_deg:  # never pours: a plain smooth ramp
+            return plan.max_tilt_deg * (0.5 - 0.5 * math.cos(math.pi * u))
+        if u < FLOW_ONSET_FRACTION:
+            return self.onset_deg * (0.5 - 0.5 * math.cos(math.pi * u / FLOW_ONSET_FRACTION))
+        f = (u - FLOW_ONSET_FRACTION) / (1.0 - FLOW_ONSET_FRACTION)
+        v = self._v_on - (self._v_on - self._v_end) * f
+        return float(np.interp(v, self._vol_rev, self._deg_rev))
+
+
 @functools.lru_cache(maxsize=128)
 def poured_volume_m3(radius_m: float, height_m: float, volume_m3: float, plan: PourPlan, dt_s: float = 0.01) -> float:
     """Volume [m^3] the fluid model pours when the source follows ``plan``'s tilt exactly (through the return)."""
     src = SourceFlow(radius_m, height_m, volume_m3)
+    tilt = TiltProfile(plan, radius_m, height_m, volume_m3)
     n = int(math.ceil(plan.retreat_start_s / dt_s)) + 1
     for j in range(n):
-        src.step(dt_s, math.radians(plan.tilt_deg_at(j * dt_s)))
+        src.step(dt_s, math.radians(tilt(j * dt_s)))
     return volume_m3 - src.volume_m3
 
 
@@ -181,6 +225,12 @@ class PourScene:
                 sc.source.inner_radius_m, sc.source.inner_height_m, sc.source_initial_volume_ml * 1e-6, sc.pour, want
             )
             self.plan = dataclasses.replace(sc.pour, max_tilt_deg=tilt)
+        if sc.source is not None:
+            self.tilt_deg_at = TiltProfile(
+                self.plan, sc.source.inner_radius_m, sc.source.inner_height_m, sc.source_initial_volume_ml * 1e-6
+            )
+        else:
+            self.tilt_deg_at = self.plan.tilt_deg_at
 
     # ------------------------------------------------------------------------------------------------------
     # Model
@@ -259,7 +309,7 @@ class PourScene:
         pour_x = tx - self.plan.lip_offset_m
         out_x = tx - (sc.target.inner_radius_m + sc.target.wall_thickness_m + 0.01)
         if self._tilt_in_rad is None:
-            onset = fluid_onset_rad(src.inner_radius_m, src.inner_height_m, sc.source_initial_volume_ml * 1e-6)
+            onset = onset_angle_rad(src.inner_radius_m, src.inner_height_m, sc.source_initial_volume_ml * 1e-6)
             self._tilt_in_rad = max(onset - math.radians(8.0), math.radians(5.0))
         u = min(max(tilt_rad / self._tilt_in_rad, 0.0), 1.0)
         u = u * u * (3.0 - 2.0 * u)
@@ -312,7 +362,7 @@ class PourScene:
         pos = np.empty((len(times), 3))
         tilt = np.empty(len(times))
         for i, t in enumerate(times):
-            th = math.radians(plan.tilt_deg_at(float(t)))
+            th = math.radians(self.tilt_deg_at(float(t)))
             tilt[i] = th
             if t < plan.start_s:
                 pos[i] = home

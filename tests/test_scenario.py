@@ -40,6 +40,7 @@ def test_pour_basic_matches_the_issue() -> None:
     assert sc.source_initial_volume_ml > math.pi * 4.0**2 * 7.0
     assert load_scenario("pour-oil-v1").liquid == "oil"
     assert load_scenario("pour-pet-wide-v1").target.material == "pet"
+    assert sc.pour.tilt_profile == "flow"
     fast, slow = load_scenario("pour-fast-v1"), load_scenario("pour-slow-v1")
     assert fast.pour.max_tilt_deg / fast.pour.tilt_s > 2 * sc.pour.max_tilt_deg / sc.pour.tilt_s
     assert slow.pour.max_tilt_deg / slow.pour.tilt_s < sc.pour.max_tilt_deg / sc.pour.tilt_s
@@ -52,7 +53,7 @@ def test_tilt_profile_phases() -> None:
     assert p.tilt_deg_at(p.tilt_start_s + p.tilt_s / 2) == pytest.approx(p.max_tilt_deg / 2)  # linear
     assert p.tilt_deg_at(p.hold_start_s + p.hold_s / 2) == p.max_tilt_deg
     assert p.tilt_deg_at(p.retreat_start_s + 0.01) == 0.0
-    s = load_scenario("pour-slow-v1").pour
+    s = load_scenario("pour-slow-v1", overrides={"pour.tilt_profile": "smooth"}).pour
     assert s.tilt_profile == "smooth"
     u = 0.25
     assert s.tilt_deg_at(s.tilt_start_s + u * s.tilt_s) == pytest.approx(

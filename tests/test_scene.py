@@ -135,6 +135,26 @@ def test_tilt_solver_brackets_the_wanted_volume() -> None:
     assert solve_max_tilt_deg(r, h, v0, sc.pour, 1.0) == sc.pour.max_tilt_deg
 
 
+def test_flow_profile_lowers_the_held_volume_linearly_after_the_onset() -> None:
+    from sim.fluid import lip_volume_m3
+    from sim.scene import FLOW_ONSET_FRACTION
+
+    scene = PourScene(load_scenario("pour-basic-v1"), seed=0)
+    plan, src = scene.plan, scene.scenario.source
+    v0 = scene.scenario.source_initial_volume_ml * 1e-6
+    onset = math.degrees(math.atan((src.inner_height_m - v0 / (math.pi * src.inner_radius_m**2)) / src.inner_radius_m))
+    t_on = plan.tilt_start_s + FLOW_ONSET_FRACTION * plan.tilt_s
+    assert scene.tilt_deg_at(t_on) == pytest.approx(onset, abs=0.1)
+    assert scene.tilt_deg_at(plan.hold_start_s - 1e-9) == pytest.approx(plan.max_tilt_deg, abs=0.1)
+    ts = np.linspace(t_on, plan.hold_start_s - 1e-6, 25)
+    held = np.array(
+        [lip_volume_m3(src.inner_radius_m, src.inner_height_m, math.radians(scene.tilt_deg_at(t))) for t in ts]
+    )
+    line = np.polyval(np.polyfit(ts, held, 1), ts)
+    assert np.max(np.abs(held - line)) < 0.005 * v0  # steady quasi-static outflow
+    assert np.all(np.diff([scene.tilt_deg_at(t) for t in np.linspace(0, plan.hold_start_s, 200)]) >= -1e-9)
+
+
 def test_target_level_never_decreases_and_slosh_stays_small() -> None:
     _, states = run("pour-basic-v1")
     truth = np.array([s.truth.level_cm for s in states])
@@ -152,7 +172,7 @@ def test_arm_tracks_the_planned_tilt_through_the_physics() -> None:
     scene, states = run("pour-basic-v1")
     plan = scene.plan
     tilt = np.array([math.degrees(math.acos(min(1.0, s.source.pose.rotation[2, 2]))) for s in states])
-    want = np.array([plan.tilt_deg_at(s.time_s) for s in states])
+    want = np.array([scene.tilt_deg_at(s.time_s) for s in states])
     assert np.max(np.abs(tilt - want)) < 2.0
     assert tilt.max() == pytest.approx(plan.max_tilt_deg, abs=1.0)
     # stepped, not teleported: the cup's speed and acceleration stay bounded between 20 ms frames
