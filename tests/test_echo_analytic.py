@@ -184,3 +184,41 @@ def test_frame_with_cached_static_terms_equals_adc_of_all_echoes():
     np.testing.assert_array_equal(a, b)
     assert np.max(np.abs(a - ref)) <= 1.0  # at most one count of rounding from the summation order
     assert a.dtype == np.complex64 and a.shape == cfg.frame_shape
+
+
+def _kirchhoff_cylinder(r0, c_mid, axis, r, length, gamma, k, n_phi=1440, n_z=1000):
+    """Brute-force PO over the lit part of a cylinder's side wall: exact distances and obliquity."""
+    axis = axis / np.linalg.norm(axis)
+    e1 = np.cross(axis, [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    phi = (np.arange(n_phi) + 0.5) / n_phi * 2 * math.pi
+    z = ((np.arange(n_z) + 0.5) / n_z - 0.5) * length
+    pp, zz = np.meshgrid(phi, z, indexing="ij")
+    nrm = np.cos(pp)[..., None] * e1 + np.sin(pp)[..., None] * e2
+    pts = c_mid + zz[..., None] * axis + r * nrm
+    v = pts - r0
+    d = np.linalg.norm(v, axis=-1)
+    cos = -(v * nrm).sum(-1) / d
+    da = r * (2 * math.pi / n_phi) * (length / n_z)
+    field = (1j * k * gamma / (2 * math.pi)) * np.sum(np.where(cos > 0, np.exp(-2j * k * d) * cos / d**2, 0.0)) * da
+    return field * (2 * math.pi / k) / (4 * math.pi)
+
+
+@pytest.mark.parametrize("tilt_deg", [90.0, 75.0, 55.0])
+def test_source_wall_matches_a_numerical_kirchhoff_integral(tilt_deg):
+    from sim.echo.analytic import _Paths
+
+    cfg = default_config()
+    syn = AnalyticSynthesizer(cfg)
+    k = 2 * math.pi * cfg.center_freq_hz / C
+    r0 = np.array([0.0, 0.0, 0.305])
+    t = math.radians(tilt_deg)
+    axis = np.array([math.sin(t), 0.0, math.cos(t)])
+    c_mid = np.array([0.01, 0.0, 0.15])
+    paths = _Paths()
+    syn._cylinder(paths, r0, c_mid, axis, 0.042, 0.12, 0.3 + 0j)
+    model = np.sum(paths.amp[: paths.n] * np.exp(-1j * k * paths.length_m[: paths.n]))
+    ref = _kirchhoff_cylinder(r0, c_mid, axis, 0.042, 0.12, 0.3, k)
+    broadside = abs(_kirchhoff_cylinder(r0, c_mid, np.array([1.0, 0, 0]), 0.042, 0.12, 0.3, k))
+    assert abs(model - ref) < 0.1 * abs(ref) + 0.03 * broadside, (abs(model), abs(ref))

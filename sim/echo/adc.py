@@ -225,39 +225,38 @@ class AdcSynthesis:
         """
         if len(echoes) == 0:
             return np.zeros(self.shape, dtype=np.complex64)
-        v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)
-        moving = v != 0.0
-        if moving.all() or not moving.any():
-            return self._beat(echoes.delay_s, echoes.amplitude, echoes.direction[:, 0], v, bool(moving.any()))
-        st = ~moving
-        out = self._beat(echoes.delay_s[moving], echoes.amplitude[moving], echoes.direction[moving, 0], v[moving], True)
-        out += self._beat(echoes.delay_s[st], echoes.amplitude[st], echoes.direction[st, 0], v[st], False)
-        return out
-
-    def _beat(self, delay_s, amplitude, ux, v, moving: bool) -> np.ndarray:
         n_chirps, n_rx, n = self.shape
         fk = self.freqs_hz
-        tau = np.asarray(delay_s, dtype=np.float64)[:, None]  # [P, 1]
-        amp = np.asarray(amplitude).astype(np.complex64)[:, None]
-        # chirp 0, RX0: the residual video phase and (moving paths) the motion within the chirp
+        v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)
+        moving = v != 0.0
+        n_moving = int(np.count_nonzero(moving))
+        tau = np.asarray(echoes.delay_s, dtype=np.float64)[:, None]  # [P, 1]
+        ux = np.asarray(echoes.direction, dtype=np.float64)[:, 0:1]
+        # chirp 0, RX0: the residual video phase and the motion within the chirp
         cyc = fk * tau - (0.5 * self.slope_hz_per_s) * tau**2
-        if moving:
-            cyc += (2.0 / C_M_PER_S) * v[:, None] * self.fk_tk
+        if n_moving:
+            cyc += ((2.0 / C_M_PER_S) * v)[:, None] * self.fk_tk
         base = _cis(cyc)
-        base *= amp  # [P, K]
-        step_m = _cis(fk * (-(self.rx_spacing_m / C_M_PER_S) * np.asarray(ux)[:, None]))  # [P, K]
+        base *= np.asarray(echoes.amplitude).astype(np.complex64)[:, None]  # [P, K]
+        step_m = _cis(fk * (-(self.rx_spacing_m / C_M_PER_S) * ux))  # [P, K]
         right = np.empty((n_rx,) + base.shape, dtype=np.complex64)  # [M, P, K]
         right[0] = base
         for m in range(1, n_rx):
             np.multiply(right[m - 1], step_m, out=right[m])
-        if not moving:
+        if n_moving == 0:
             return np.broadcast_to(right.sum(axis=1), self.shape).copy()
-        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[:, None]))  # [P, K]
-        left = np.empty((n_chirps, 1) + base.shape, dtype=np.complex64)  # [C, 1, P, K]
+        if n_moving < len(v):
+            out = np.broadcast_to(right[:, ~moving].sum(axis=1), self.shape).copy()
+            right = right[:, moving]
+        else:
+            out = np.zeros(self.shape, dtype=np.complex64)
+        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[moving])[:, None])  # [Pm, K]
+        left = np.empty((n_chirps, 1) + step_c.shape, dtype=np.complex64)  # [C, 1, Pm, K]
         left[0, 0] = 1.0
         for c in range(1, n_chirps):
             np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
-        return np.multiply(left, right[None]).sum(axis=2)  # [C, M, K]
+        out += np.multiply(left, right[None]).sum(axis=2)  # [C, M, K]
+        return out
 
     def signal(self, echoes: Echoes) -> np.ndarray:
         """Noise-free, unquantized signal of ``echoes`` in ADC counts (patterns, HPF, TX power and scaling

@@ -45,8 +45,9 @@ Terms (``label``) and their sources:
   tilt): a face near the radar is a mirror while the specular point lies on it, and its echo collapses
   once that point leaves the face -- the specular flash. Oblique faces use the far-field plate
   ``Gamma A cos(theta) / (4 pi R^2) sinc(k a u_a) sinc(k b u_b)`` (discs ``2 J1(x)/x``) capped smoothly by the
-  mirror limit ``Gamma lambda / (4 pi 2R)``; the cylindrical wall of the source cup
-  ``sigma = 2 pi r L^2 / lambda cos(psi) sinc^2(k L sin psi)`` with the same cap.
+  mirror limit ``Gamma lambda / (4 pi 2R)``. The source cup's cylindrical wall: geometric optics around
+  the circumference (convex-mirror divergence) times the Fresnel integral along its length at the specular
+  line (within 2 % of a brute-force Kirchhoff integral from broadside to 35 deg off, tested).
   Sizes: a metal palm face (6 x 6 cm or larger) facing the radar at 12-16 cm returns ``~lambda / (8 pi R)
   ~ 1e-3`` to ``2e-3`` (Fresnel ripple), 6-10 dB above a smooth water surface at 25-30 cm (``~5e-4`` with
   ``|Gamma| = 0.69``) and 15-30 dB above it while the pour roughens the surface; turned 25 deg away it is
@@ -59,9 +60,10 @@ Terms (``label``) and their sources:
   the surface) and Rayleigh fading redrawn every frame (the column's shape decorrelates in 20 ms at
   ~1 m/s); they move away from the radar at the free-fall speed ``sqrt(2 g dz)``.
 - ``double``: radar -> facet -> liquid surface -> radar and the reverse order (same length, reciprocity):
-  bistatic PO of the facet towards the radar's image in the surface, times ``Gamma_surface rho_s``; kept when
-  the bounce point lies inside the opening. The antenna gains are corrected for the different departure
-  and arrival directions.
+  bistatic PO of the facet towards the radar's image in the surface (far-field plate, mirror-capped: an
+  approximation not validated against a full integral), times ``Gamma_surface rho_s``; kept when the bounce
+  point lies inside the opening. The antenna gains are corrected for the different departure and arrival
+  directions. The cup's wall is not double-bounced (its bottom and the gripper faces are).
 
 Motion: the surface paths carry the level rate (``-dh/dt``) and the stream its fall speed; other bodies are
 treated as static within a frame (at < 0.1 m/s they move < 60 um during the 4 chirps).
@@ -114,8 +116,10 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _sinc(x: np.ndarray) -> np.ndarray:
-    """sin(x) / x (unnormalised)."""
-    return np.sinc(x / math.pi)
+    """sin(x) / x (unnormalised), 1 at 0."""
+    x = np.asarray(x, dtype=np.float64)
+    small = np.abs(x) < 1e-8
+    return np.where(small, 1.0, np.sin(x) / np.where(small, 1.0, x))
 
 
 def _fresnel_factor(nu1: np.ndarray, nu2: np.ndarray) -> np.ndarray:
@@ -224,8 +228,12 @@ class AnalyticSynthesizer:
         self.min_amplitude = float(min_amplitude)
         self.rim_irregularity_m = float(rim_irregularity_m)
         self._ring_phi = 2.0 * math.pi * np.arange(self.ring_points) / self.ring_points
+        self._ring_cos = np.cos(self._ring_phi)
+        self._ring_sin = np.sin(self._ring_phi)
         self._radar_rot = np.eye(3)
         self._static_cache_key: tuple | None = None
+        self._facet_key: tuple | None = None
+        self._facet_local: tuple = ()
         self._static_cache_signal: np.ndarray | None = None
 
     # ---- building blocks -------------------------------------------------------------------------------
@@ -261,14 +269,17 @@ class AnalyticSynthesizer:
         e2 = _cross(normal, e1)
         if delta < radius_m:
             paths.add(2.0 * h, self._mirror_amp(gamma, h), foot, rate_m_per_s, label)
-        cphi = np.cos(self._ring_phi)
-        sphi = np.sin(self._ring_phi)
+        cphi = self._ring_cos
+        sphi = self._ring_sin
         disc = radius_m**2 - (delta * sphi) ** 2
         ok = disc >= 0
         root = np.sqrt(np.where(ok, disc, 0.0))
         w = cphi[:, None] * e1 + sphi[:, None] * e2  # [N, 3]
         n = self.ring_points
-        for sign, rho in ((-1.0, -delta * cphi + root), (1.0, -delta * cphi - root)):
+        crossings = [(-1.0, -delta * cphi + root)]
+        if delta >= radius_m:  # foot outside the disc: the near boundary crossings count too
+            crossings.append((1.0, -delta * cphi - root))
+        for sign, rho in crossings:
             use = ok & (rho > 0)
             if not use.any():
                 continue
@@ -297,6 +308,97 @@ class AnalyticSynthesizer:
         pts = centre + radius_m * (np.cos(phi)[:, None] * axis_x + np.sin(phi)[:, None] * axis_y)
         r, _ = _unit(pts - r0)
         paths.add(2.0 * r, np.asarray(unit_amp) / (r * r), pts, 0.0, label)
+
+    def _cylinder(self, paths: _Paths, r0: np.ndarray, c_mid, s_ax, r_out: float, length: float, g_wall) -> None:
+        """The source cup's outer wall, near-field PO of a finite cylinder (scalar math).
+
+        Geometric optics around the circumference (the convex mirror's divergence: the reflected wave seems
+        to come from ``d = h r / (r + 2h)`` behind the surface, so ``E = (1/h) sqrt(d / (d + h))`` per
+        curved direction) times the Fresnel-zone integral along the axis over the wall's length (the
+        flat direction; ``sqrt(1/2) F(nu1, nu2)``, 1/2 for an infinite line), at the specular line where the
+        wall's normal points at the radar. Tested against a brute-force Kirchhoff integral over the wall.
+        """
+        dx, dy, dz = (float(r0[0] - c_mid[0]), float(r0[1] - c_mid[1]), float(r0[2] - c_mid[2]))
+        ax, ay, az = float(s_ax[0]), float(s_ax[1]), float(s_ax[2])
+        z_s = dx * ax + dy * ay + dz * az  # the radar's foot on the axis, from mid-height
+        px, py, pz = dx - z_s * ax, dy - z_s * ay, dz - z_s * az  # axis -> radar, perpendicular
+        pn = math.sqrt(px * px + py * py + pz * pz)
+        if pn <= r_out:
+            return
+        h = pn - r_out
+        d_conv = h * r_out / (r_out + 2.0 * h)
+        scale = math.sqrt(2.0 * self.k / (math.pi * h))
+        f_ax = complex(_fresnel_factor(np.array((-0.5 * length - z_s) * scale), np.array((0.5 * length - z_s) * scale)))
+        z_c = min(max(z_s, -0.5 * length), 0.5 * length)
+        # the wall point nearest the specular line's foot, relative to c_mid
+        qx = z_c * ax + r_out * px / pn
+        qy = z_c * ay + r_out * py / pn
+        qz = z_c * az + r_out * pz / pn
+        d_near = math.sqrt((dx - qx) ** 2 + (dy - qy) ** 2 + (dz - qz) ** 2)
+        field = (1.0 / h) * math.sqrt(d_conv / (d_conv + h)) * math.sqrt(0.5) * f_ax
+        amp = g_wall * self.wavelength_m / _FOUR_PI * field * np.exp(2j * self.k * (d_near - h))
+        if abs(amp) > self.min_amplitude:
+            point = np.array([c_mid[0] + qx, c_mid[1] + qy, c_mid[2] + qz])
+            paths.add(2.0 * d_near, amp, point, 0.0, "source_wall")
+
+    def _facet_arrays(self, state: SceneState):
+        """World-frame facets of this frame: the gripper boxes' six faces each, then the source's outer
+        bottom (a disc). Returns (centres, normals, t1, t2, len1, len2, gammas, shape) or None; the boxes'
+        local face layout is built once per gripper geometry."""
+        boxes = state.gripper
+        src = state.source
+        nb = len(boxes)
+        n = 6 * nb + (1 if src is not None else 0)
+        if n == 0:
+            return None
+        key = (tuple((b.name, b.half_extents_m.tobytes(), b.material) for b in boxes), src is not None)
+        if key != self._facet_key:
+            self._facet_key = key
+            loc_c = np.zeros((nb, 6, 3))
+            loc_n = np.zeros((nb, 6, 3))
+            loc_1 = np.zeros((nb, 6, 3))
+            loc_2 = np.zeros((nb, 6, 3))
+            len1 = np.zeros(n)
+            len2 = np.zeros(n)
+            gam = np.zeros(n, dtype=np.complex128)
+            for ib, b in enumerate(boxes):
+                e = np.asarray(b.half_extents_m, dtype=np.float64)
+                for fi in range(6):
+                    i, s = int(_FACE_I[fi]), float(_FACE_S[fi])
+                    j, k = (i + 1) % 3, (i + 2) % 3
+                    loc_n[ib, fi, i] = s
+                    loc_c[ib, fi, i] = s * e[i]
+                    loc_1[ib, fi, j] = 1.0
+                    loc_2[ib, fi, k] = 1.0
+                    len1[6 * ib + fi] = 2 * e[j]
+                    len2[6 * ib + fi] = 2 * e[k]
+                    gam[6 * ib + fi] = _gamma_thick(b.material, self.freq_hz)
+            shape = np.zeros(n, dtype=int)
+            if src is not None:
+                shape[-1] = 1
+            self._facet_local = (np.stack([loc_c, loc_n, loc_1, loc_2], axis=1), len1, len2, gam, shape)
+        local, len1, len2, gam, shape = self._facet_local
+        out = np.empty((4, n, 3))
+        if nb:
+            rots = np.stack([b.pose.rotation for b in boxes])  # [B, 3, 3]
+            pos = np.stack([b.pose.position_m for b in boxes])  # [B, 3]
+            world = np.matmul(local, rots.transpose(0, 2, 1)[:, None])  # [B, 4, 6, 3]
+            world[:, 0] += pos[:, None, :]
+            out[:, : 6 * nb] = world.transpose(1, 0, 2, 3).reshape(4, 6 * nb, 3)
+        if src is not None:
+            s_rot = src.pose.rotation
+            s_ax = s_rot[:, 2]
+            r_out = src.inner_radius_m + src.wall_thickness_m
+            out[0, -1] = src.pose.position_m - src.wall_thickness_m * s_ax
+            out[1, -1] = -s_ax
+            out[2, -1] = s_rot[:, 0]
+            out[3, -1] = s_rot[:, 1]
+            len1 = len1.copy()
+            len2 = len2.copy()
+            gam = gam.copy()
+            len1[-1] = len2[-1] = 2 * r_out
+            gam[-1] = _slab(src.material, src.wall_thickness_m, self.freq_hz)[0]
+        return out[0], out[1], out[2], out[3], len1, len2, gam, shape
 
     def _facets_mono(self, r0, centres, normals, t1, t2, len1, len2, gammas, shape):
         """Monostatic PO of flat facets (rectangles; discs as the square of equal area near the radar).
@@ -491,60 +593,23 @@ class AnalyticSynthesizer:
             surf = self._disc_po(paths, r0, base, axis, a_in, g_bottom_total, 0.0, "bottom")
 
         # facets: gripper box faces, source wall and bottom
-        fc, fn, f1, f2, l1, l2, fg, fs, flab = [], [], [], [], [], [], [], [], []
-        if state.gripper:
-            rots = np.stack([b.pose.rotation for b in state.gripper])  # [B, 3, 3]
-            pos = np.stack([b.pose.position_m for b in state.gripper])  # [B, 3]
-            ext = np.stack([np.asarray(b.half_extents_m, dtype=np.float64) for b in state.gripper])  # [B, 3]
-            g_box = np.array([_gamma_thick(b.material, f) for b in state.gripper])
-            axes = rots.transpose(0, 2, 1)  # [B, axis, xyz]
-            i_ax, j_ax, k_ax = _FACE_I, (_FACE_I + 1) % 3, (_FACE_I + 2) % 3
-            nb = len(state.gripper)
-            fn.append((_FACE_S[None, :, None] * axes[:, i_ax, :]).reshape(-1, 3))
-            fc.append(
-                (pos[:, None, :] + (_FACE_S[None, :] * ext[:, i_ax])[:, :, None] * axes[:, i_ax, :]).reshape(-1, 3)
-            )
-            f1.append(axes[:, j_ax, :].reshape(-1, 3))
-            f2.append(axes[:, k_ax, :].reshape(-1, 3))
-            l1.append((2 * ext[:, j_ax]).reshape(-1))
-            l2.append((2 * ext[:, k_ax]).reshape(-1))
-            fg.append(np.repeat(g_box, 6))
-            fs.append(np.zeros(6 * nb, dtype=int))
-            flab.extend(["gripper"] * (6 * nb))
+        facets = self._facet_arrays(state)
         src = state.source
         cyl = None
         if src is not None:
-            s_rot = src.pose.rotation
-            s_ax = s_rot[:, 2]
-            r_out = src.inner_radius_m + src.wall_thickness_m
+            s_ax = src.pose.rotation[:, 2]
             g_wall, _ = _slab(src.material, src.wall_thickness_m, f)
-            fc.append((src.pose.position_m - src.wall_thickness_m * s_ax)[None])
-            fn.append(-s_ax[None])
-            f1.append(s_rot[:, 0][None])
-            f2.append(s_rot[:, 1][None])
-            l1.append(np.array([2 * r_out]))
-            l2.append(np.array([2 * r_out]))
-            fg.append(np.array([g_wall]))
-            fs.append(np.ones(1, dtype=int))
-            flab.append("source_bottom")
+            r_out = src.inner_radius_m + src.wall_thickness_m
             cyl = (src.pose.position_m + 0.5 * src.inner_height_m * s_ax, s_ax, r_out, src.inner_height_m, g_wall)
-        if fc:
-            centres = np.concatenate(fc)
-            normals = np.concatenate(fn)
-            t1 = np.concatenate(f1)
-            t2 = np.concatenate(f2)
-            len1 = np.concatenate(l1)
-            len2 = np.concatenate(l2)
-            gammas = np.concatenate(fg).astype(np.complex128)
-            shape = np.concatenate(fs)
+        if facets is not None:
+            centres, normals, t1, t2, len1, len2, gammas, shape = facets
             lf, af, pf = self._facets_mono(r0, centres, normals, t1, t2, len1, len2, gammas, shape)
-            labels = np.array(flab, dtype=object)
             keep = np.abs(af) > self.min_amplitude
-            if keep.any():
-                for lab in ("gripper", "source_bottom"):
-                    sel = keep & (labels == lab)
-                    if sel.any():
-                        paths.add(lf[sel], af[sel], pf[sel], 0.0, lab)
+            n_grip = 6 * len(state.gripper)
+            for lab, lo, hi in (("gripper", 0, n_grip), ("source_bottom", n_grip, len(af))):
+                sel = np.flatnonzero(keep[lo:hi]) + lo
+                if sel.size:
+                    paths.add(lf[sel], af[sel], pf[sel], 0.0, lab)
             if self.double_bounce and surf is not None:
                 self._double(
                     paths,
@@ -566,27 +631,12 @@ class AnalyticSynthesizer:
                     shape,
                 )
         if cyl is not None:
-            c_mid, s_ax, r_out, length, g_wall = cyl
-            d = c_mid - r0
-            along = d @ s_ax
-            perp = d - along * s_ax
-            pn = math.sqrt(perp @ perp)
-            if pn > r_out:
-                sp = c_mid - r_out * perp / pn  # the wall's line nearest the radar, mid-height
-                rr = float(np.sqrt((sp - r0) @ (sp - r0)))
-                sin_psi = float((sp - r0) @ s_ax) / rr
-                cos_psi = math.sqrt(max(1.0 - sin_psi**2, 0.0))
-                sigma = 2.0 * math.pi * r_out * length**2 / lam * cos_psi * float(_sinc(self.k * length * sin_psi)) ** 2
-                a_ff = abs(g_wall) * math.sqrt(sigma) * lam / (_FOUR_PI_15 * rr * rr)
-                a_m = abs(g_wall) * lam / (_FOUR_PI * 2.0 * rr)
-                a = a_ff / math.sqrt(1.0 + (a_ff / a_m) ** 2)
-                if a > self.min_amplitude:
-                    paths.add(2.0 * rr, a * g_wall / abs(g_wall), sp, 0.0, "source_wall")
+            self._cylinder(paths, r0, *cyl)
 
         # stream
         sp_pts = np.asarray(state.stream.points_m, dtype=np.float64)
         if self.stream_points and sp_pts.shape[0] >= 2:
-            idx = np.unique(np.linspace(0, sp_pts.shape[0] - 1, self.stream_points).round().astype(int))
+            idx = self._stream_index(sp_pts.shape[0])
             pts = sp_pts[idx]
             radii = np.asarray(state.stream.radii_m, dtype=np.float64)[idx]
             surface_z = float(base[2] + level)
@@ -600,6 +650,10 @@ class AnalyticSynthesizer:
                 v_fall = np.sqrt(2.0 * G_M_PER_S2 * np.maximum(sp_pts[0, 2] - pts[:, 2], 0.0))
                 paths.add(2.0 * rs, mean * fade, pts, -us[:, 2] * v_fall, "stream")
 
+    @lru_cache(maxsize=32)  # noqa: B019 (a handful of stream lengths per synthesizer)
+    def _stream_index(self, n: int) -> np.ndarray:
+        return np.unique(np.linspace(0, n - 1, self.stream_points).round().astype(int))
+
     def _double(
         self, paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, centres, normals, t1, t2, len1, len2, gammas, shape
     ) -> None:
@@ -609,6 +663,8 @@ class AnalyticSynthesizer:
         r1, u1 = _unit(centres - r0)
         r2, u2 = _unit(img - centres)
         ok = (-np.einsum("ij,ij->i", normals, u1) > 0) & (np.einsum("ij,ij->i", normals, u2) > 0)
+        if not ok.any():
+            return
         # bounce point on the surface plane along facet -> image
         hf = (centres - foot) @ normal  # facet height above the surface
         ok &= hf > 0
@@ -630,7 +686,7 @@ class AnalyticSynthesizer:
             * _sinc(0.5 * self.k * len2 * np.einsum("ij,ij->i", q, t2)),
             _airy(self.k * (0.5 * len1) * qt),
         )
-        g = gammas * g_s
+        g = gammas * g_s * rho_s
         a_ff = g * area * obliq * pat / (_FOUR_PI * r1 * r2)
         a_m = np.abs(g) * self.wavelength_m / (_FOUR_PI * (r1 + r2))
         amp = a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2)
