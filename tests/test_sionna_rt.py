@@ -209,17 +209,14 @@ def test_static_surface_echo_agrees_with_the_analytic_synthesizer(cfg) -> None:
     assert not any("liquid" in str(lbl) for lbl in full.label)  # the GO surface path is not counted twice
 
 
-def test_short_pouring_scene_on_the_cpu(cfg) -> None:
+def test_short_pouring_scene_on_the_cpu(cfg, pour_states) -> None:
     """A few frames of the MuJoCo pouring scene through the registry: ADC cubes, clutter from the ray
     tracer, the container terms from the analytic model, no container-only traced path."""
     _sionna_or_skip()
-    pytest.importorskip("mujoco", reason="the pouring scene needs MuJoCo")
     from sim.echo.analytic import AnalyticSynthesizer
     from sim.echo.base import load_synthesizer
-    from sim.scene import PourScene
 
-    states = list(PourScene("pour-basic-v1", seed=0).states(n_frames=260))
-    pick = [states[k] for k in (100, 101, 102, 250)]
+    pick = [pour_states[k] for k in (100, 101, 102, 250)]
     synth = load_synthesizer("sionna")(cfg)
     replaced = {"gripper", "source_wall", "source_bottom", "double"}
     labels: set[str] = set()
@@ -258,3 +255,50 @@ def test_source_appearing_later_gets_its_own_material(cfg, traced_metal_table) -
     refl, _ = materials.slab_reflection_transmission("pp", 0.002, cfg.center_freq_hz)
     assert e.amplitude[k] == pytest.approx(refl * cfg.wavelength_m / (4 * np.pi * 2 * range_m), rel=1e-3)
     assert synth._objects["source"].radio_material.name == "rm-pp-2.000mm"
+
+
+@pytest.fixture(scope="module")
+def pour_states():
+    pytest.importorskip("mujoco", reason="the pouring scene needs MuJoCo")
+    from sim.scene import PourScene
+
+    return list(PourScene("pour-basic-v1", seed=0).states(n_frames=260))
+
+
+def _pairs(e):
+    """(i, j) index pairs of multi-bounce paths that are each other's reverse (same delay within 30 um)."""
+    roles = [str(lbl)[3:].split("+") for lbl in e.label]
+    out = []
+    for i in range(len(e)):
+        for j in range(i + 1, len(e)):
+            if len(roles[i]) > 1 and roles[i] == roles[j][::-1] and roles[i] != roles[j]:
+                if abs(e.delay_s[i] - e.delay_s[j]) < 1e-13:
+                    out.append((i, j))
+    return out
+
+
+def test_multi_bounce_paths_come_in_reciprocal_pairs(cfg, pour_states) -> None:
+    """Reciprocity (co-located TX/RX, identical elements): the path A -> B and its reverse B -> A have the
+    same delay and coefficient, with departure and arrival swapped. Where Sionna finds both, their
+    coefficients mostly agree (over 34 pouring frames: median 0.74 dB, but 4 of 105 pairs 3.5-27 dB apart,
+    all involving diffraction on the gripper/source); the synthesizer adds the twin the ray launch missed."""
+    _sionna_or_skip()
+    from sim.echo.sionna_rt import SionnaSynthesizer
+
+    synth = SionnaSynthesizer(cfg, analytic=False, complete_reciprocal=False, antenna=None)  # bare coefficients
+    mismatch_db = []
+    for state in pour_states[120:141:10] + pour_states[240:251:10]:
+        raw = synth.traced_echoes(state)
+        for i, j in _pairs(raw):
+            mismatch_db.append(abs(20 * np.log10(abs(raw.amplitude[i]) / abs(raw.amplitude[j]))))
+        synth.complete_reciprocal = True
+        done = synth.traced_echoes(state)
+        synth.complete_reciprocal = False
+        multi = [
+            k
+            for k, lbl in enumerate(done.label)
+            if "+" in str(lbl) and str(lbl)[3:].split("+") != str(lbl)[3:].split("+")[::-1]
+        ]
+        paired = {k for pair in _pairs(done) for k in pair}
+        assert set(multi) <= paired, [done.label[k] for k in set(multi) - paired]
+    assert len(mismatch_db) >= 3 and np.median(mismatch_db) < 1.5, mismatch_db

@@ -177,6 +177,7 @@ class SionnaSynthesizer:
         tx_offset_m: TX position relative to RX0 in the radar frame [m] (3,), default co-located.
         analytic: include the analytic container/stream terms (``False``: ray-traced paths only, for
             validating the ray tracer).
+        complete_reciprocal: add the missing reciprocal twin of multi-bounce paths (:func:`_complete_reciprocal`).
         **options: passed on to :class:`sim.echo.analytic.AnalyticSynthesizer` (its term options and the
             ADC options of :class:`sim.echo.adc.AdcSynthesis`; its ``double_bounce`` is forced off); with
             ``analytic=False`` to :class:`~sim.echo.adc.AdcSynthesis` only.
@@ -207,6 +208,7 @@ class SionnaSynthesizer:
         table_material: str = "wood",
         tx_offset_m: np.ndarray | None = None,
         analytic: bool = True,
+        complete_reciprocal: bool = True,
         **options: Any,
     ) -> None:
         from sim.meshes import MeshLayout
@@ -227,6 +229,7 @@ class SionnaSynthesizer:
             raise ValueError(f"tx_offset_m must have 3 values, got shape {self.tx_offset_m.shape}")
         self.freq_hz = float(config.center_freq_hz)
         self.wavelength_m = float(config.wavelength_m)
+        self.complete_reciprocal = bool(complete_reciprocal)
         self._analytic: Any = None
         if analytic:
             from sim.echo.analytic import AnalyticSynthesizer
@@ -417,6 +420,7 @@ class SionnaSynthesizer:
         objects = np.asarray(paths.objects.numpy()).reshape(-1, tau.shape[0])  # [depth, P]
         interactions = np.asarray(paths.interactions.numpy()).reshape(-1, tau.shape[0])
         labels = []
+        chains: list[tuple[int, ...]] = []
         keep = valid & (np.abs(amp) > 0)
         refraction = int(self.srt.InteractionType.REFRACTION)
         for p in range(tau.shape[0]):
@@ -425,6 +429,7 @@ class SionnaSynthesizer:
                 for obj, it in zip(objects[:, p], interactions[:, p], strict=True)
                 if it
             ]
+            chains.append(tuple(int(obj) for obj, it in zip(objects[:, p], interactions[:, p], strict=True) if it))
             labels.append(TRACED_PREFIX + "+".join(role for role, _ in hits))
             # a path that touches the target container or the liquid without turning (reflecting or
             # diffracting) on the source or the gripper is a GO/UTD version of an analytic container term
@@ -433,25 +438,27 @@ class SionnaSynthesizer:
             turns_on_clutter = any(role in CLUTTER_ROLES and it != refraction for role, it in hits)
             if not keep_all and touches_container and not turns_on_clutter:
                 keep[p] = False
-        world_arr = _unit(theta_r, phi_r)
-        world_dep = _unit(theta_t, phi_t)
+        idx = np.flatnonzero(keep)
         r = np.asarray(state.radar.rotation, dtype=np.float64)
-        u_arr = world_arr @ r  # world -> radar frame
-        u_dep = world_dep @ r
+        u_arr = _unit(theta_r, phi_r)[idx] @ r  # world -> radar frame
+        u_dep = _unit(theta_t, phi_t)[idx] @ r
+        tau, amp, vel = tau[idx], amp[idx], -doppler[idx] * self.wavelength_m / 2.0
+        labels = [labels[i] for i in idx]
+        chains = [chains[i] for i in idx]
+        if self.complete_reciprocal:
+            tau, amp, vel, u_arr, u_dep, labels = _complete_reciprocal(tau, amp, vel, u_arr, u_dep, labels, chains)
         pat = self.adc.antenna
         if pat is not None:
             g_arr = pat.power_gain(u_arr)
             g_dep = pat.power_gain(u_dep)
             with np.errstate(divide="ignore", invalid="ignore"):
-                corr = np.where(g_arr > 0, np.sqrt(g_dep / g_arr), 0.0)
-            amp = amp * corr
-        idx = np.flatnonzero(keep)
+                amp = amp * np.where(g_arr > 0, np.sqrt(g_dep / g_arr), 0.0)
         return Echoes(
-            delay_s=tau[idx],
-            amplitude=amp[idx],
-            direction=u_arr[idx],
-            velocity_m_per_s=-doppler[idx] * self.wavelength_m / 2.0,
-            label=np.array([labels[i] for i in idx], dtype=object),
+            delay_s=tau,
+            amplitude=amp,
+            direction=u_arr,
+            velocity_m_per_s=vel,
+            label=np.array(labels, dtype=object),
         )
 
     # ---------------------------------------------------------------------------------------------------
@@ -483,6 +490,45 @@ class SionnaSynthesizer:
         """The raw ADC frame of ``state``: complex64 [chirps, rx, samples] in ADC counts (fading and noise
         from ``rng``), through the same :class:`sim.echo.adc.AdcSynthesis` as the analytic synthesizer."""
         return self.adc(self.echoes(state, rng), rng)
+
+
+def _complete_reciprocal(
+    tau: np.ndarray,
+    amp: np.ndarray,
+    vel: np.ndarray,
+    u_arr: np.ndarray,
+    u_dep: np.ndarray,
+    labels: list[str],
+    chains: list[tuple[int, ...]],
+    tol_s: float = 1e-13,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str]]:
+    """Add the reverse of every multi-interaction path whose reverse the ray launch missed.
+
+    With co-located TX/RX and identical (isotropic, co-polarized) elements, reciprocity gives the path
+    A -> B its twin B -> A: same delay, coefficient and path-length rate, departure and arrival directions
+    swapped. The shooting-and-bouncing search finds each of the two only when some ray follows it, so a
+    found path is completed with its missing twin (within ``tol_s`` in delay, 30 um).
+    """
+    extra = []
+    for p, chain in enumerate(chains):
+        if len(chain) < 2 or chain == chain[::-1]:
+            continue
+        rev = chain[::-1]
+        if not any(c == rev and abs(tau[q] - tau[p]) < tol_s for q, c in enumerate(chains)):
+            extra.append(p)
+    if not extra:
+        return tau, amp, vel, u_arr, u_dep, labels
+    e = np.array(extra)
+    prefix_len = len(TRACED_PREFIX)
+    rev_labels = [TRACED_PREFIX + "+".join(labels[p][prefix_len:].split("+")[::-1]) for p in extra]
+    return (
+        np.concatenate([tau, tau[e]]),
+        np.concatenate([amp, amp[e]]),
+        np.concatenate([vel, vel[e]]),
+        np.concatenate([u_arr, u_dep[e]]),
+        np.concatenate([u_dep, u_arr[e]]),
+        labels + rev_labels,
+    )
 
 
 def _unit(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
