@@ -31,13 +31,15 @@ from string import Template
 import numpy as np
 
 from sim.fluid import PourFluid, SourceFlow, TargetLiquid, lip_volume_m3, liquid_props, onset_angle_rad
-from sim.scenario import PourPlan, Scenario, load_scenario
+from sim.scenario import PourPlan, Scenario, ScenarioError, load_scenario
 from sim.state import Box, Container, Liquid, Pose, SceneState, Stream, Truth
 
 SCENE_XML = Path(__file__).resolve().parents[1] / "scenes" / "pour_scene.xml"
 
 PHYSICS_STEP_S = 0.002
 IK_RATE_HZ = 50.0
+IK_TOLERANCE_M = 2e-3
+IK_TOLERANCE_RAD = math.radians(1.0)
 N_WALL_SEGMENTS = 16
 ARM_JOINTS = (
     "shoulder_pitch",
@@ -217,6 +219,8 @@ class PourScene:
         self._tilt_in_rad: float | None = None
         self.min_lip_clearance_m = math.inf
         self.contacts_with_target = 0
+        self.ik_residual_m = 0.0
+        self.ik_residual_rad = 0.0
         #: the pour plan the arm follows: the scenario's, with the tilt solved for ``fill_level_m`` if given
         self.plan = sc.pour
         if sc.source is not None and sc.pour.fill_level_m is not None:
@@ -390,6 +394,8 @@ class PourScene:
         out = np.empty((len(times), 7))
         lam2 = 1e-6
         eye6, eye7 = np.eye(6), np.eye(7)
+        worst_p = worst_r = 0.0
+        err_p = np.zeros(3)
         for i in range(len(times)):
             rot_t = _rot_y(float(tilt[i]))
             mujoco.mju_mat2Quat(quat_t, rot_t.ravel())
@@ -414,6 +420,9 @@ class PourScene:
                     dq *= 0.2 / norm
                 q = q + dq
             out[i] = q
+            worst_p = max(worst_p, float(np.linalg.norm(err_p)))
+            worst_r = max(worst_r, float(np.linalg.norm(err_r)))
+        self.ik_residual_m, self.ik_residual_rad = worst_p, worst_r
         return out
 
     # ------------------------------------------------------------------------------------------------------
@@ -489,6 +498,13 @@ class PourScene:
 
         times, pos, tilt = self._plan()
         q_ik = self._solve_ik(mujoco, model, times, pos, tilt)
+        if self.ik_residual_m > IK_TOLERANCE_M or self.ik_residual_rad > IK_TOLERANCE_RAD:
+            raise ScenarioError(
+                sc.path,
+                "pour",
+                f"the arm cannot follow the pour path (IK residual {self.ik_residual_m * 1e3:.1f} mm, "
+                f"{math.degrees(self.ik_residual_rad):.2f} deg): move the target or change the plan",
+            )
         from scipy.interpolate import CubicSpline
 
         spline = CubicSpline(times, q_ik, axis=0, bc_type="clamped")

@@ -252,3 +252,14 @@ def test_radar_pose() -> None:
     assert math.degrees(math.acos(-r.rotation[2, 2])) == pytest.approx(10.0)
     assert r.position_m[0] == pytest.approx(0.02)
     assert np.allclose(r.rotation[:, 0], [1, 0, 0])  # tilted about the array axis
+
+
+def test_ik_reaches_the_path_and_an_unreachable_target_is_a_clear_error() -> None:
+    from sim.scenario import ScenarioError
+    from sim.scene import SceneLayout
+
+    scene, _ = run("pour-basic-v1")
+    assert scene.ik_residual_m < 1e-4 and scene.ik_residual_rad < 1e-3
+    far = PourScene(load_scenario("pour-basic-v1"), seed=0, layout=SceneLayout(target_xy_m=(0.5, 0.3)))
+    with pytest.raises(ScenarioError, match=r"pour-basic-v1\.toml: pour: the arm cannot follow the pour path"):
+        next(far.states())
