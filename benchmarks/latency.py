@@ -1,7 +1,9 @@
 """``radareye bench latency``: per-frame latency of the pipeline's parts, measured on one core.
 
-This file holds the dsp part (:mod:`benchmarks.latency_dsp`); the trackers' part
-(``benchmarks/latency_track.py`` with ``measure() -> dict``) is merged in when it exists.
+The dsp part (:mod:`benchmarks.latency_dsp`: beamformer literal vs fast, grid, frame shape, refinement vs the
+bound) and the trackers' part (:mod:`benchmarks.latency_track`: ``tracker_ms`` for every registered tracker,
+``tracker_literal_ms``, ``pipeline_ms`` / ``pipeline_p99_ms`` raw frame -> level, ``tracker_ms_vs_T``) are
+each measured in a one-thread child process pinned to one CPU and merged into one dict.
 """
 
 from __future__ import annotations
@@ -22,5 +24,7 @@ def run(n_frames: int = 2000, seed: int = 0) -> dict[str, Any]:
     except ImportError:
         latency_track = None
     if latency_track is not None and hasattr(latency_track, "measure"):
-        res.update(latency_track.measure(seed=seed))
+        track = latency_track.measure(seed=seed)
+        print(latency_track.format_report(track), file=sys.stderr)
+        res.update(track)
     return res
