@@ -152,3 +152,20 @@ def test_monotone_forbids_falling_level() -> None:
     assert ef.bin[1] >= 37
     assert em.bin[1] <= 10
     assert (np.diff(mono.path()[:, 1]) <= 0).all()
+
+
+def test_candidates_feed_the_same_dp_and_give_the_candidates_range() -> None:
+    """Surface-measurement candidates (issue #10): the DP keeps continuity over them, the level is the
+    candidate's own (sub-cell) range."""
+    grid = AoaTofGrid(np.linspace(-0.2, 0.2, 5), np.linspace(0.20, 0.30, 51))
+    tr = PhysicsTracker(grid, GEO, init_frames=0)
+    for t in range(30):
+        r_surface = 0.27 - 1e-4 * t
+        ranges, angles, amps = [r_surface], [0.0], [1.0]
+        if 10 <= t < 16:  # a stronger candidate 6 cm away for a few frames
+            ranges.append(0.21)
+            angles.append(0.1)
+            amps.append(3.0)
+        est = tr.update_candidates(np.array(ranges), np.array(angles), np.array(amps), time_s=0.02 * t)
+        assert est.range_m == pytest.approx(r_surface, abs=1e-12), t
+    assert not tr.update_candidates(np.array([]), np.array([]), np.array([]), time_s=1.0).valid
