@@ -66,6 +66,7 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
 
     from radareye.config import default_config
     from radareye.dsp.types import MountGeometry
+    from radareye.errors import RadarEyeError
     from radareye.pipeline import Pipeline
     from radareye.track.base import TRACKERS, make_tracker
     from radareye.track.literal import LiteralPhysicsTracker
@@ -93,7 +94,7 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
     for name in TRACKERS:
         try:
             tr = make_tracker(name, grid, geo)
-        except ImportError as exc:  # an optional dependency missing (e.g. torch for a learned tracker)
+        except (ImportError, OSError, RadarEyeError) as exc:  # optional dependency or trained model missing
             tracker_ms[name] = f"unavailable: {exc}"
             continue
         tr.set_waveform(cfg.freqs_hz, base.beamformer.spacing_m)

@@ -209,6 +209,9 @@ register_tracker(
 register_tracker("peak", "radareye.track.peak:PeakTracker", "argmax of each spectrum (paper's peak detection)")
 register_tracker("smooth", "radareye.track.smooth:SmoothTracker", "average of the top-5 peaks over 5 frames")
 register_tracker("kalman", "radareye.track.kalman:KalmanTracker", "constant-velocity Kalman filter on the peak")
+register_tracker(
+    "learned", "radareye.track.learned:LearnedTracker", "compact CNN over spectrum histories (needs a trained model)"
+)
 
 __all__ = [
     "TRACKERS",
