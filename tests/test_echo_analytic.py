@@ -75,7 +75,7 @@ def _kirchhoff_disc(r0, centre, normal, radius, gamma, k, n_r=600, n_phi=720):
 @pytest.mark.parametrize("offset_m,tilt", [(0.0, 0.0), (0.008, 0.0), (0.0, 0.02)])
 def test_finite_opening_matches_a_numerical_kirchhoff_integral(offset_m, tilt):
     cfg = default_config()
-    syn = AnalyticSynthesizer(cfg, ring_points=12)
+    syn = AnalyticSynthesizer(cfg)  # default ring_points
     k = 2 * math.pi * cfg.center_freq_hz / C
     level = 0.03
     normal = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
@@ -222,3 +222,35 @@ def test_source_wall_matches_a_numerical_kirchhoff_integral(tilt_deg):
     ref = _kirchhoff_cylinder(r0, c_mid, axis, 0.042, 0.12, 0.3, k)
     broadside = abs(_kirchhoff_cylinder(r0, c_mid, np.array([1.0, 0, 0]), 0.042, 0.12, 0.3, k))
     assert abs(model - ref) < 0.1 * abs(ref) + 0.03 * broadside, (abs(model), abs(ref))
+
+
+@pytest.mark.parametrize("offset_m", [0.0, 0.002, 0.005, 0.02])
+def test_rim_matches_a_numerical_po_integral_over_the_torus(offset_m):
+    from sim.echo.analytic import _Paths
+
+    cfg = default_config()
+    k = 2 * math.pi * cfg.center_freq_hz / C
+    syn = AnalyticSynthesizer(cfg, rim_irregularity_m=0.0, table=False)
+    st = _state(0.0, radar_xy=(offset_m, 0.0))
+    paths = _Paths()
+    syn._static(paths, st)
+    model = np.sum(paths.amp[: paths.n] * np.exp(-1j * k * paths.length_m[: paths.n]))
+    # torus: major radius 4 cm + half the 3 mm wall, minor radius 1.5 mm, top at the rim height 0.105 m
+    a_r, rho = 0.0415, 0.0015
+    nu, nv = 4000, 120
+    u = (np.arange(nu) + 0.5) / nu * 2 * math.pi
+    v = (np.arange(nv) + 0.5) / nv * math.pi
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    nrm = np.stack([np.cos(vv) * np.cos(uu), np.cos(vv) * np.sin(uu), np.sin(vv)], -1)
+    ring = a_r + rho * np.cos(vv)
+    pts = np.stack([ring * np.cos(uu), ring * np.sin(uu), 0.105 - rho + rho * np.sin(vv)], -1)
+    da = ring * rho * (2 * math.pi / nu) * (math.pi / nv)
+    w = pts - st.radar.position_m
+    d = np.linalg.norm(w, axis=-1)
+    cos = -(w * nrm).sum(-1) / d
+    n = np.sqrt(6.31 - 0.26j)  # glass, ITU-R P.2040 at 62 GHz
+    n = n.conjugate() if n.imag > 0 else n
+    gamma = (1 - n) / (1 + n)
+    field = (1j * k * gamma / (2 * math.pi)) * np.sum(np.where(cos > 0, np.exp(-2j * k * d) * cos / d**2 * da, 0))
+    ref = field * (2 * math.pi / k) / (4 * math.pi)
+    assert abs(20 * np.log10(abs(model) / abs(ref))) < (1.5 if offset_m < 0.004 else 3.5), (abs(model), abs(ref))

@@ -35,7 +35,10 @@ Terms (``label``) and their sources:
 - ``rim``: the rounded top of the target's wall, a torus of minor radius ``t/2``: per unit length a
   high-frequency cylinder of echo width ``pi rho``, coherent around the ring on axis, i.e.
   ``sigma = 2 pi rho L^2 / lambda |Gamma|^2`` for ring length ``L`` (finite-cylinder PO, Knott,
-  "Radar Cross Section", ch. 6); split into ``rim_points`` paths so that it decorrelates off axis.
+  "Radar Cross Section", ch. 6); off axis the ring integral is ``J0(2 k a delta / R)`` (``delta`` the
+  radar's distance from the axis): one path, or beyond J0's first zero the ring's two stationary points
+  (within 15 % on axis, 3 dB off axis of a brute-force PO integral over the torus, tested). The rim's
+  height irregularity (``rim_irregularity_m``) reduces it by the Ament factor.
 - ``table``: the table top outside the container's shadow on it: physical optics of a plane with a hole,
   i.e. the edge ring at the shadow radius with a positive sign (same integration by parts as above).
 - ``gripper``, ``source_wall``, ``source_bottom``: faceted reflectors whose strength follows their
@@ -77,7 +80,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
-from scipy.special import fresnel, j1
+from scipy.special import fresnel, j0, j1
 
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S, G_M_PER_S2
@@ -89,6 +92,7 @@ from sim.state import SceneState
 _FOUR_PI = 4.0 * math.pi
 _FOUR_PI_15 = _FOUR_PI**1.5
 #: The six faces of a box: face axis index and sign (+x, -x, +y, -y, +z, -z).
+_J0_FIRST_ZERO = 2.404825557695773
 _FACE_I = np.array([0, 0, 1, 1, 2, 2])
 _FACE_S = np.array([1.0, -1.0, 1.0, -1.0, 1.0, -1.0])
 
@@ -180,7 +184,7 @@ class AnalyticSynthesizer:
     Args:
         cfg: the radar waveform.
         ring_points: azimuth samples of each physical-optics edge ring (surface/bottom opening).
-        rim_points: samples of the rim torus; ``table_points`` of the table's shadow edge.
+        rim, table: include the rim torus and the table's shadow-edge ring.
         stream_points: scatterers along the stream; ``diffuse_points``: fading scatterers of the rough
             surface's incoherent return; ``diffuse_fraction`` the share of the lost coherent power returned.
         rim_radius_m: rounding radius of the target's rim (default half the wall thickness).
@@ -200,9 +204,9 @@ class AnalyticSynthesizer:
     def __init__(
         self,
         cfg: RadarConfig,
-        ring_points: int = 6,
-        rim_points: int = 4,
-        table_points: int = 3,
+        ring_points: int = 8,
+        rim: bool = True,
+        table: bool = True,
         stream_points: int = 6,
         diffuse_points: int = 3,
         diffuse_fraction: float = 0.3,
@@ -218,8 +222,8 @@ class AnalyticSynthesizer:
         self.wavelength_m = C_M_PER_S / self.freq_hz
         self.k = 2.0 * math.pi / self.wavelength_m
         self.ring_points = int(ring_points)
-        self.rim_points = int(rim_points)
-        self.table_points = int(table_points)
+        self.rim = bool(rim)
+        self.table = bool(table)
         self.stream_points = int(stream_points)
         self.diffuse_points = int(diffuse_points)
         self.diffuse_fraction = float(diffuse_fraction)
@@ -296,18 +300,37 @@ class AnalyticSynthesizer:
         paths: _Paths,
         r0: np.ndarray,
         centre: np.ndarray,
-        axis_x: np.ndarray,
-        axis_y: np.ndarray,
+        axis: np.ndarray,
         radius_m: float,
-        n_points: int,
-        unit_amp: np.ndarray | complex,
+        ring_amp_r2: complex,
         label: str,
     ) -> None:
-        """``n_points`` paths on a circle; ``unit_amp`` the amplitude times R^2 of each point (complex)."""
-        phi = 2.0 * math.pi * (np.arange(n_points) + 0.5) / n_points
-        pts = centre + radius_m * (np.cos(phi)[:, None] * axis_x + np.sin(phi)[:, None] * axis_y)
-        r, _ = _unit(pts - r0)
-        paths.add(2.0 * r, np.asarray(unit_amp) / (r * r), pts, 0.0, label)
+        """A coherent ring of scatterers around ``axis`` (rim torus, table shadow edge).
+
+        ``ring_amp_r2``: the whole ring's on-axis amplitude times R^2. Off axis (radar at lateral distance
+        ``delta`` from the axis) the ring integral ``mean_phi exp(-2jk R(phi))`` with
+        ``R = R0 - (a delta / R0) cos(phi)`` is ``exp(-2jk R0) J0(x)``, ``x = 2k a delta / R0``: one path at
+        ``R0`` weighted ``J0(x)`` up to its first zero, beyond it the two stationary points of the ring (its
+        nearest and farthest points, ``R0 -+ a delta / R0``) weighted ``sqrt(1 / (2 pi x)) exp(-+j pi/4)``
+        (the asymptotic J0), each arriving from its own direction.
+        """
+        d = r0 - centre
+        h = float(d @ axis)
+        lat = d - h * axis
+        delta = float(np.sqrt(lat @ lat))
+        r0_dist = math.sqrt(h * h + radius_m * radius_m + delta * delta)
+        amp = ring_amp_r2 / (r0_dist * r0_dist)
+        shift = radius_m * delta / r0_dist
+        x = 2.0 * self.k * shift
+        if x < _J0_FIRST_ZERO:
+            paths.add(2.0 * r0_dist, amp * float(j0(x)), centre, 0.0, label)
+            return
+        u = lat / delta
+        w = math.sqrt(1.0 / (2.0 * math.pi * x))
+        pts = np.stack([centre + radius_m * u, centre - radius_m * u])
+        lengths = np.array([2.0 * (r0_dist - shift), 2.0 * (r0_dist + shift)])
+        weights = np.array([w * np.exp(-0.25j * math.pi), w * np.exp(0.25j * math.pi)])
+        paths.add(lengths, amp * weights, pts, 0.0, label)
 
     def _cylinder(self, paths: _Paths, r0: np.ndarray, c_mid, s_ax, r_out: float, length: float, g_wall) -> None:
         """The source cup's outer wall, near-field PO of a finite cylinder (scalar math).
@@ -471,39 +494,28 @@ class AnalyticSynthesizer:
         a_in = tgt.inner_radius_m
         g_table = _gamma_thick("wood", f)
         # rim: torus of the wall's rounded top
-        x_c, y_c = t_rot[:, 0], t_rot[:, 1]
         t_wall = tgt.wall_thickness_m
         rho_r = self.rim_radius_m if self.rim_radius_m is not None else t_wall / 2.0
-        if self.rim_points and rho_r > 0:
+        if self.rim and rho_r > 0:
             a_r = a_in + t_wall / 2.0
             g_rim = abs(_gamma_thick(tgt.material, f))
             length = 2.0 * math.pi * a_r
             sqrt_sigma = g_rim * math.sqrt(2.0 * math.pi * rho_r / lam) * length
             irregular = float(mat.roughness_amplitude_factor(self.rim_irregularity_m, 1.0, lam))
-            unit = irregular * sqrt_sigma * lam / _FOUR_PI_15 / self.rim_points
+            unit = irregular * sqrt_sigma * lam / _FOUR_PI_15
             rim_c = base + tgt.inner_height_m * axis  # top of the torus
-            self._ring(paths, r0, rim_c, x_c, y_c, a_r, self.rim_points, unit, "rim")
+            self._ring(paths, r0, rim_c, axis, a_r, unit, "rim")
 
         # table outside the container's shadow
-        if self.table_points:
+        if self.table:
             a_o = a_in + t_wall
             h_t = float(r0[2] - state.table_z_m)
             top = float(base[2] + tgt.inner_height_m - state.table_z_m)
             if h_t > top + 1e-3:
                 rho_sh = a_o * h_t / (h_t - top)
-                unit = g_table * (lam / _FOUR_PI) * h_t / 2.0 / self.table_points
+                unit = g_table * (lam / _FOUR_PI) * h_t / 2.0
                 centre_t = np.array([base[0], base[1], state.table_z_m])
-                self._ring(
-                    paths,
-                    r0,
-                    centre_t,
-                    np.array([1.0, 0, 0]),
-                    np.array([0, 1.0, 0]),
-                    rho_sh,
-                    self.table_points,
-                    unit,
-                    "table",
-                )
+                self._ring(paths, r0, centre_t, np.array([0.0, 0.0, 1.0]), rho_sh, unit, "table")
 
     def _static_key(self, state: SceneState) -> tuple:
         t = state.target
