@@ -124,59 +124,70 @@ def run(
     out["crb_single_mm"] = {
         f"{s:g}": 1e3 * crb_two_echo_m(cfg, 50.0, -300.0, s, False) for s in snrs_single_db
     }  # far, negligible interferer = single echo
-    results: dict = {}
-    for name in names:
-        stage = make_stage(name, cfg, grid)
-        rng = np.random.default_rng(seed)
-        times: list[float] = []
-        two: list[tuple[float, float, float]] = []  # (sep, rel, |err|)
-        for sep in seps:
-            for rel in rels_db:
-                for _ in range(trials):
-                    side = rng.choice([-1.0, 1.0])
-                    r_c = CENTRE_M + rng.uniform(-0.5, 0.5) * bin_m
-                    r_s = r_c + side * sep * bin_m
-                    r_pre = r_s + side * 1.5 * bin_m
-                    a_c = 10 ** (rel / 20.0) * np.exp(2j * math.pi * rng.uniform())
-                    a_s = np.exp(2j * math.pi * rng.uniform())
-                    sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10 ** (snr_db / 10.0))
+    stages_built = {name: make_stage(name, cfg, grid) for name in names}
+    rng = np.random.default_rng(seed)
+    times: dict[str, list[float]] = {n: [] for n in names}
+    two: dict[str, list[tuple[float, float, float]]] = {n: [] for n in names}  # (sep, rel, |err|)
+    single: dict[str, list[tuple[float, float]]] = {n: [] for n in names}
+    miss = 1.0  # a frame without a surface candidate counts as a 1 m error (and is counted)
+    # Every stage sees the same frames, one after the other (paired accuracy, interleaved timing).
+    for sep in seps:
+        for rel in rels_db:
+            for _ in range(trials):
+                side = rng.choice([-1.0, 1.0])
+                r_c = CENTRE_M + rng.uniform(-0.5, 0.5) * bin_m
+                r_s = r_c + side * sep * bin_m
+                r_pre = r_s + side * 1.5 * bin_m
+                a_c = 10 ** (rel / 20.0) * np.exp(2j * math.pi * rng.uniform())
+                a_s = np.exp(2j * math.pi * rng.uniform())
+                sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10 ** (snr_db / 10.0))
+                pre = [
+                    _spectrum(bf, synth_r(cfg, [Echo(r_pre, a_s), Echo(r_c, a_c)], sigma, rng), i)
+                    for i in range(pre_frames)
+                ]
+                cur = [
+                    _spectrum(bf, synth_r(cfg, [Echo(r_s, a_s), Echo(r_c, a_c)], sigma, rng), i) for i in range(frames)
+                ]
+                prior = r_s + rng.uniform(-0.003, 0.003)
+                for name, stage in stages_built.items():
                     stage.reset()
-                    pre = [
-                        _spectrum(bf, synth_r(cfg, [Echo(r_pre, a_s), Echo(r_c, a_c)], sigma, rng), i)
-                        for i in range(pre_frames)
-                    ]
                     stage.learn_static(pre, surface_range_m=r_pre)
-                    prior = r_s + rng.uniform(-0.003, 0.003)
                     err = math.nan
-                    for i in range(frames):
-                        spec = _spectrum(bf, synth_r(cfg, [Echo(r_s, a_s), Echo(r_c, a_c)], sigma, rng), i)
+                    for spec in cur:
                         t0 = time.perf_counter()
                         cands = stage.measure(spec, prior)
-                        times.append(time.perf_counter() - t0)
+                        times[name].append(time.perf_counter() - t0)
                         best = surface_candidate(cands, prior)
-                        err = math.inf if best is None else abs(best.range_m - r_s)
-                    two.append((sep, rel, err))
-        single: list[tuple[float, float]] = []
-        for snr in snrs_single_db:
-            for _ in range(trials):
-                r_s = CENTRE_M + rng.uniform(-0.5, 0.5) * bin_m
-                a_s = np.exp(2j * math.pi * rng.uniform())
-                sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10 ** (snr / 10.0))
+                        err = miss if best is None else abs(best.range_m - r_s)
+                    two[name].append((sep, rel, err))
+    for snr in snrs_single_db:
+        for _ in range(trials):
+            r_s = CENTRE_M + rng.uniform(-0.5, 0.5) * bin_m
+            a_s = np.exp(2j * math.pi * rng.uniform())
+            sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10 ** (snr / 10.0))
+            cur = [_spectrum(bf, synth_r(cfg, [Echo(r_s, a_s)], sigma, rng), i) for i in range(frames)]
+            prior = r_s + rng.uniform(-0.003, 0.003)
+            for name, stage in stages_built.items():
                 stage.reset()
-                prior = r_s + rng.uniform(-0.003, 0.003)
                 err = math.nan
-                for i in range(frames):
-                    spec = _spectrum(bf, synth_r(cfg, [Echo(r_s, a_s)], sigma, rng), i)
+                for spec in cur:
                     best = surface_candidate(stage.measure(spec, prior), prior)
-                    err = math.inf if best is None else abs(best.range_m - r_s)
-                single.append((snr, err))
-        a2 = np.array(two)
-        a1 = np.array(single)
-        t = np.array(times)
+                    err = miss if best is None else abs(best.range_m - r_s)
+                single[name].append((snr, err))
 
-        def stats(e: np.ndarray) -> dict[str, float]:
-            return {"median_mm": float(np.median(e) * 1e3), "p95_mm": float(np.percentile(e, 95) * 1e3)}
+    def stats(e: np.ndarray) -> dict[str, float]:
+        return {
+            "median_mm": float(np.median(e) * 1e3),
+            "p95_mm": float(np.percentile(e, 95) * 1e3),
+            "misses": int(np.sum(e >= miss)),
+        }
 
+    results: dict = {}
+    ref = float(np.median(times[names[0]])) if names else math.nan
+    for name in names:
+        a2 = np.array(two[name])
+        a1 = np.array(single[name])
+        t = np.array(times[name])
         results[name] = {
             "two_echo": stats(a2[:, 2]),
             "by_sep": {f"{s:g}": stats(a2[a2[:, 0] == s, 2]) for s in seps},
@@ -184,6 +195,7 @@ def run(
             "single_by_snr": {f"{s:g}": stats(a1[a1[:, 0] == s, 1]) for s in snrs_single_db},
             "latency_ms": float(np.median(t) * 1e3),
             "latency_p99_ms": float(np.percentile(t, 99) * 1e3),
+            "latency_vs_first": float(np.median(t) / ref),
         }
     out["stages"] = results
     return out
@@ -196,6 +208,7 @@ def format_table(res: dict) -> str:
     rels = list(next(iter(stages.values()))["by_rel_db"])
     snrs = list(next(iter(stages.values()))["single_by_snr"])
     cfg = res["config"]
+    first = next(iter(stages))
     lines = [
         f"two echoes inside one bin, integrated SNR {cfg['snr_db']:g} dB, {cfg['trials']} trials per cell; "
         "median |range error| [mm] (p95 in the 'all' column)",
@@ -203,14 +216,15 @@ def format_table(res: dict) -> str:
         + "".join(f"sep {s:>4}" + " " * 2 for s in seps)
         + f"{'all (p95)':>16}"
         + "".join(f"{'rel ' + r + 'dB':>10}" for r in rels)
-        + f"{'lat ms':>9}{'p99 ms':>9}",
+        + f"{'lat ms':>9}{'p99 ms':>9}{'x ' + first:>9}",
     ]
     for name, r in stages.items():
         row = f"{name:<12}" + "".join(f"{r['by_sep'][s]['median_mm']:8.2f}  " for s in seps)
         row += f"{r['two_echo']['median_mm']:8.2f} ({r['two_echo']['p95_mm']:5.2f})"
+        misses = r["two_echo"]["misses"]
         row += "".join(f"{r['by_rel_db'][x]['median_mm']:10.2f}" for x in rels)
-        row += f"{r['latency_ms']:9.3f}{r['latency_p99_ms']:9.3f}"
-        lines.append(row)
+        row += f"{r['latency_ms']:9.3f}{r['latency_p99_ms']:9.3f}{r['latency_vs_first']:9.1f}"
+        lines.append(row + (f"  {misses} frames without a surface candidate" if misses else ""))
     crb = res["crb_two_echo_mm"]
     lines.append(
         f"{'CRB free':<12}" + "".join(f"{crb[s]['free']:8.2f}  " for s in seps) + "   (std, interferer range unknown)"

@@ -262,7 +262,19 @@ class EspritStage(MeasureStage):
         self._tab_n = int(math.ceil(2.0 * span / self._tab_h)) + 1
         grid_w = self._tab_w0 + self._tab_h * np.arange(self._tab_n)
         e = np.exp(1j * np.outer(grid_w, k))
-        self._tab = np.stack([e @ self._basis_c, (e * (1j * k)) @ self._basis_c, (e * (-(k**2))) @ self._basis_c])
+        t0, t1, t2 = e @ self._basis_c, (e * (1j * k)) @ self._basis_c, (e * (-(k**2))) @ self._basis_c
+        h = self._tab_h
+        # per node: [f(n), h f'(n), f(n+1), h f'(n+1)] for the value (f = t0) and the derivative (f = t1)
+        nxt = np.arange(1, self._tab_n + 1).clip(max=self._tab_n - 1)
+        tv = np.stack([t0, h * t1, t0[nxt], h * t1[nxt]], axis=1)  # [n, 4, n_basis]
+        td = np.stack([t1, h * t2, t1[nxt], h * t2[nxt]], axis=1)
+        self._tab_v = np.ascontiguousarray(tv)
+        self._tab_vd = np.ascontiguousarray(np.concatenate([tv, td], axis=2))  # [n, 4, 2 n_basis]
+        self._pow = np.arange(4.0)
+        # [1, s, s^2, s^3] @ H = Hermite weights (h00, h10, h01, h11)
+        self._hermite = np.array(
+            [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [-3.0, -2.0, 3.0, -1.0], [2.0, 1.0, -2.0, 1.0]]
+        )
         self.static: StaticModel | None = None
         self._static_omega = np.zeros(0)
         self._static_sin = np.zeros(0)
@@ -290,26 +302,16 @@ class EspritStage(MeasureStage):
             w.r.t. omega_p (same shape) when ``deriv``.
         """
         w = (omega[None, :] - self._m_c[:, None] * (self._kappa * sin_phi)[None, :]).ravel()  # [M*P]
-        t = np.clip((w - self._tab_w0) / self._tab_h, 0.0, self._tab_n - 1.000001)
+        t = np.clip((w - self._tab_w0) * (1.0 / self._tab_h), 0.0, self._tab_n - 1.000001)
         i = t.astype(np.int64)
-        s = (t - i)[:, None]
-        s2 = s * s
-        s3 = s2 * s
-        h00, h10, h01, h11 = (
-            2 * s3 - 3 * s2 + 1,
-            (s3 - 2 * s2 + s) * self._tab_h,
-            3 * s2 - 2 * s3,
-            (s3 - s2) * self._tab_h,
-        )
-        t0, t1 = self._tab[0], self._tab[1]
-        v = h00 * t0[i] + h10 * t1[i] + h01 * t0[i + 1] + h11 * t1[i + 1]  # [M*P, n_basis]
+        powers = (t - i)[:, None] ** self._pow  # [M*P, 4]: 1, s, s^2, s^3
+        weights = (powers @ self._hermite)[:, None, :]  # [M*P, 1, 4] cubic Hermite weights
         n_p = omega.shape[0]
-        v = v.reshape(self.n_rx, n_p, self.n_basis).transpose(0, 2, 1)
         if not deriv:
-            return v, None
-        t2 = self._tab[2]
-        dv = h00 * t1[i] + h10 * t2[i] + h01 * t1[i + 1] + h11 * t2[i + 1]
-        return v, dv.reshape(self.n_rx, n_p, self.n_basis).transpose(0, 2, 1)
+            v = (weights @ self._tab_v[i])[:, 0]  # [M*P, n_basis]
+            return v.reshape(self.n_rx, n_p, self.n_basis).transpose(0, 2, 1), None
+        vd = (weights @ self._tab_vd[i])[:, 0].reshape(self.n_rx, n_p, 2 * self.n_basis).transpose(0, 2, 1)
+        return vd[:, : self.n_basis], vd[:, self.n_basis :]
 
     def _sin_phi(self, amps: np.ndarray) -> np.ndarray:
         """sin(angle) of each echo from its per-antenna amplitudes [P, M]: the phase step between
@@ -361,7 +363,7 @@ class EspritStage(MeasureStage):
         om = omega_free.astype(np.float64).copy()
         sp = np.zeros(p)
         step_max = 0.5 * self.bin_omega
-        tol = 1e-4 * self.bin_omega
+        tol = 1e-3 * self.bin_omega  # 0.04 mm of range
         gram_j = None
         rhs = np.zeros((n_m, nb + q, 1 + p), dtype=np.complex128)  # [data | d(model)/d(omega)] per antenna
         rhs[:, :, :1] = b
@@ -402,7 +404,9 @@ class EspritStage(MeasureStage):
             best = (cost, om.copy(), sp.copy(), step)
             om = om + step
             sp = self._sin_phi(c.T)
-            final = it >= self.n_iter - 1 or np.max(np.abs(step)) < tol
+            if np.max(np.abs(step)) < tol:
+                break  # converged: the amplitudes of this evaluation stand (the pole moved < tol)
+            final = it >= self.n_iter - 1
         res_all = b[:, :, 0] - (a @ coef[:, :, None])[:, :, 0]
         res = res_all[:, :nb]
         self._last_cost = float(np.sum(np.abs(res_all) ** 2))  # data misfit + prior penalty (times sigma^2)
