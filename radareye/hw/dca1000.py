@@ -550,10 +550,12 @@ class DCA1000:
         except ValueError:
             return None
 
-    def drain(self, quiet_s: float) -> int:
-        """Discard data packets until none arrived for ``quiet_s``; returns how many were discarded."""
+    def drain(self, quiet_s: float, max_s: float) -> int:
+        """Discard data packets until none arrived for ``quiet_s`` or ``max_s`` passed; returns how many were
+        discarded."""
         n = 0
-        while self.recv_packet(quiet_s) is not None:
+        deadline = time.monotonic() + max_s
+        while time.monotonic() < deadline and self.recv_packet(quiet_s) is not None:
             n += 1
         return n
 

@@ -42,6 +42,8 @@ from radareye.hw.cli_port import DEFAULT_COMMAND_TIMEOUT_S, CliPort, CliPortLost
 DEFAULT_DATA_TIMEOUT_S = 2.0
 #: Seconds of silence on the data socket that show no earlier stream is still running.
 STALE_QUIET_S = 0.15
+#: Longest time spent discarding an old stream's packets after stopping it [s].
+STALE_DRAIN_MAX_S = 2.0
 #: sensorStart may take longer than other commands (calibration) [s].
 SENSOR_START_TIMEOUT_S = 5.0
 
@@ -167,7 +169,7 @@ class Iwr6843Session:
         self.cli.open()
         self._cli_open = True
         self.cli.sync()
-        stale = self.dca.drain(STALE_QUIET_S)
+        stale = self.dca.drain(STALE_QUIET_S, STALE_QUIET_S)  # anything arriving now is an old stream
         reply = self.cli.sensor_stop()
         if stale or (reply.ok and not reply.ignored):
             self.left_streaming = True
@@ -176,7 +178,12 @@ class Iwr6843Session:
         if stale:
             self.dca.command(dca.SYSTEM_CONNECT, check=False)
             self.dca.command(dca.RECORD_STOP, check=False)
-            self.dca.drain(STALE_QUIET_S)
+            self.dca.drain(STALE_QUIET_S, STALE_DRAIN_MAX_S)
+            if self.dca.drain(STALE_QUIET_S, STALE_QUIET_S):
+                raise SourceError(
+                    "data keeps arriving from an earlier run after sensorStop and RECORD_STOP: power-cycle the "
+                    "DCA1000 and press the radar's reset button"
+                )
         n = len(self.cli.configure(self.config))
         self.log(f"sent {n} configuration lines from {self.config.source}")
         self.dca.system_connect()
@@ -296,7 +303,7 @@ class IWR6843Source:
     def from_args(cls, args: argparse.Namespace) -> IWR6843Source:
         import sys
 
-        frames = getattr(args, "frames", None)
+        frames = getattr(args, "frames", None) or getattr(args, "max_frames", None)
         return cls(
             config_from_args(args),
             live_options_from_args(args),

@@ -101,6 +101,7 @@ class Iwr6843CliEmulator:
         vanish_on: the pty is closed (port vanishes) when this command arrives.
         on_sensor_start, on_sensor_stop: called when the sensor starts / stops.
         banner: print the boot banner at start.
+        mute: answer nothing at all, not even an empty line (a board held in reset, wrong port).
 
     :attr:`received` lists every line received, in order. Use as a context manager or call :meth:`start` /
     :meth:`stop`.
@@ -117,6 +118,7 @@ class Iwr6843CliEmulator:
         on_sensor_start: Callable[[], None] | None = None,
         on_sensor_stop: Callable[[], None] | None = None,
         banner: bool = True,
+        mute: bool = False,
     ) -> None:
         self.sdk_version = sdk_version
         self.platform = platform
@@ -128,6 +130,7 @@ class Iwr6843CliEmulator:
         self.on_sensor_start = on_sensor_start
         self.on_sensor_stop = on_sensor_stop
         self.banner = banner
+        self.mute = mute
         self.received: list[str] = []
         self.seen: set[str] = set()
         self._master = -1
@@ -141,7 +144,7 @@ class Iwr6843CliEmulator:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)
-        if self.banner:
+        if self.banner and not self.mute:
             self._write(
                 f"{EOL}******************************************{EOL}"
                 f"{self.platform} MMW Demo {self.sdk_version}{EOL}"
@@ -198,6 +201,8 @@ class Iwr6843CliEmulator:
                 data = os.read(self._master, 1024)
             except OSError:
                 continue  # no client has the slave open yet (EIO); keep waiting
+            if self.mute:
+                continue
             for b in data:
                 ch = b"\n" if b == 0x0D else bytes([b])
                 if ch == b"\n":
