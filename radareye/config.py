@@ -664,6 +664,14 @@ def parse_cfg_text(text: str, source: str = "<string>", device: str | None = Non
             raise ConfigError(path, found[1].line_no, once, f"repeated (first on line {found[0].line_no})")
 
     channel = _parse_channel(path, find("channelCfg")[0])
+    if channel.tx_enable_mask >> spec.num_tx:
+        ln = find("channelCfg")[0]
+        raise ConfigError(
+            path,
+            ln.line_no,
+            "channelCfg txChannelEn",
+            f"mask {channel.tx_enable_mask} enables a TX the {spec.name} lacks ({spec.num_tx} TX)",
+        )
     adc = _parse_adc(path, find("adcCfg")[0])
     adcbuf = tuple(_parse_adcbuf(path, ln) for ln in find("adcbufCfg"))
     profiles = tuple(_parse_profile(path, ln, spec) for ln in profile_lines)

@@ -20,7 +20,7 @@ class DeviceSpec:
     band_min_hz: float
     band_max_hz: float
     freq_scale_hz: float
-    max_sample_rate_hz: float
+    max_sample_rate_hz: float  # complex 1x output
     num_tx: int
     num_rx: int
     lvds_lanes: int
@@ -33,7 +33,7 @@ DEVICES: dict[str, DeviceSpec] = {
         DeviceSpec("iwr6843", 60e9, 64e9, FREQ_SCALE_60GHZ_HZ, 12.5e6, 3, 4, 2, "IWR6843 ISK (60-64 GHz)"),
         DeviceSpec("iwr6843aop", 60e9, 64e9, FREQ_SCALE_60GHZ_HZ, 12.5e6, 3, 4, 2, "IWR6843 AoP"),
         DeviceSpec("iwr6843ods", 60e9, 64e9, FREQ_SCALE_60GHZ_HZ, 12.5e6, 3, 4, 2, "IWR6843 ISK-ODS"),
-        DeviceSpec("iwr1443", 76e9, 81e9, FREQ_SCALE_77GHZ_HZ, 37.5e6, 3, 4, 4, "xWR1443 (76-81 GHz)"),
+        DeviceSpec("iwr1443", 76e9, 81e9, FREQ_SCALE_77GHZ_HZ, 18.75e6, 3, 4, 4, "xWR1443 (76-81 GHz, 4 LVDS lanes)"),
         DeviceSpec("iwr1642", 76e9, 81e9, FREQ_SCALE_77GHZ_HZ, 6.25e6, 2, 4, 2, "xWR1642 (76-81 GHz)"),
         DeviceSpec("iwr1843", 76e9, 81e9, FREQ_SCALE_77GHZ_HZ, 12.5e6, 3, 4, 2, "xWR1843 (76-81 GHz)"),
     )

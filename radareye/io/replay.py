@@ -238,6 +238,8 @@ class ReplaySource:
         g.add_argument("--layout", choices=list(LAYOUTS), help="raw layout (default iiqq, 4lane on xWR1443)")
         g.add_argument("--packet-headers", action="store_true", help="file stores 14-byte packet headers")
         g.add_argument("--adc-bits", type=int, choices=[12, 14, 16], help="override the cfg's ADC bits")
+        if not any("--device" in a.option_strings for a in parser._actions):
+            g.add_argument("--device", help="iwr6843 (default for 60 GHz), iwr6843aop, iwr1443, iwr1642, iwr1843")
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> ReplaySource:
