@@ -55,10 +55,14 @@ def test_sim_source_streams_the_same_frames(capture):
     assert len(frames) == FRAMES
     for a, b in zip(replay, frames, strict=True):
         np.testing.assert_array_equal(a, b.adc)
-    # the simulated signal is real: the empty glass's bottom 30 cm away dominates the range profile
-    prof = np.abs(np.fft.fft(frames[0].adc.astype(complex), axis=-1)).sum(axis=(0, 1))
+    # the simulated signal is real: the empty glass's bottom (30 cm) and its rim (20.4 cm) stand out of the noise
+    prof = np.abs(np.fft.fft(frames[0].adc.astype(complex) * np.hanning(256), axis=-1)).sum(axis=(0, 1))
     cfg = default_config()
-    assert abs(np.argmax(prof[:64]) - 0.30 / cfg.range_resolution_m) <= 1.0
+    floor = np.median(prof[128:])
+    for range_m in (0.30, 0.204):
+        b = range_m / cfg.range_resolution_m
+        near = prof[int(np.floor(b)) : int(np.ceil(b)) + 1]
+        assert near.max() > 30 * floor, range_m
     # a different seed gives different noise
     with SimSource("pour-basic-v1", seed=4, frames=1) as other:
         assert not np.array_equal(next(iter(other)).adc, frames[0].adc)
