@@ -126,3 +126,42 @@ def test_peak_stages_need_a_grid_and_matching_spectra() -> None:
     bad = Spectrum(power=np.zeros((3, 3), np.float32), grid=GRID, r=np.zeros((4, 256), np.complex64))
     with pytest.raises(MeasureError, match="shape"):
         stage.measure(bad)
+
+
+def test_candidates_feed_the_physics_tracker_through_a_static_echo() -> None:
+    """Integration: esprit candidates -> PhysicsTracker.update_candidates while the surface rises through
+    the range of a static echo of about equal strength (0.8 mm per frame, 30 dB; the pre-pour surface one
+    bin from the static echo): the level stays within 1 mm (median) and 5 mm (worst) of the truth."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.dsp.types import MountGeometry
+    from radareye.measure import candidates_to_arrays
+    from radareye.track.base import make_tracker
+
+    geo = MountGeometry(radar_height_m=0.34, container_radius_m=0.04, container_height_m=0.12)
+    grid = default_grid(CFG, geo)
+    bf = Beamformer(CFG, grid)
+    stage = make_stage("esprit", CFG, grid, geo)
+    tracker = make_tracker("physics", grid, geo, max_flow_ml_per_s=400.0)
+    tracker.reset(None)
+    rng = np.random.default_rng(7)
+    r_c, r0 = 0.300, 0.340
+
+    def spec(r_s: float, i: int) -> Spectrum:
+        s = frame([(r_s, 1.0, 0.0), (r_c, 0.9j, 0.05)], 30, rng, i)
+        return Spectrum(power=bf.power(s.r), grid=grid, r=s.r, frame_index=i, time_s=0.02 * i)
+
+    pre = [spec(r0, i) for i in range(12)]
+    stage.learn_static(pre, surface_range_m=r0)
+    prior, errs = r0, []
+    for i in range(60):
+        r_s = r0 - 8e-4 * max(i - 12, 0)
+        sp = spec(r_s, i)
+        ranges, angles, amps = candidates_to_arrays(stage.measure(sp, prior))
+        est = tracker.update_candidates(ranges, angles, amps, sp.time_s)
+        if est.valid:
+            prior = est.range_m
+            if i >= 12:
+                errs.append(abs(est.range_m - r_s))
+    assert len(errs) == 48
+    assert np.median(errs) < 1e-3
+    assert np.max(errs) < 5e-3

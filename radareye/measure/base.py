@@ -18,7 +18,8 @@ Interface (every stage):
 - ``reset()``: forget per-stream state (learned clutter, previous phases).
 
 :func:`surface_candidate` and :func:`surface_range_m` are the adapter for trackers: the refined range of
-the echo nearest a prior.
+the echo nearest a prior; :func:`candidates_to_arrays` gives the (range, angle, amplitude) arrays that
+``PhysicsTracker.update_candidates`` consumes.
 
 Registry: :data:`STAGES` maps a name to ``"module:Class"`` plus default options, imported when used
 (:func:`register_stage`, :func:`make_stage`, :func:`stage_names`), like the trackers'.
@@ -202,6 +203,19 @@ def surface_range_m(
     (NaN when there is none within ``max_distance_m``)."""
     c = surface_candidate(stage.measure(spectrum, prior_range_m), prior_range_m, max_distance_m)
     return math.nan if c is None else c.range_m
+
+
+def candidates_to_arrays(
+    candidates: Sequence[Candidate], include_clutter: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Candidates -> (ranges_m, angles_rad, amplitudes) float64 [C] arrays, the input of
+    :meth:`radareye.track.physics.PhysicsTracker.update_candidates` (amplitude = ``abs(amplitude)``, linear;
+    a NaN angle becomes 0, boresight). Clutter-labelled candidates are left out unless ``include_clutter``."""
+    keep = [c for c in candidates if include_clutter or c.label != "clutter"]
+    ranges = np.array([c.range_m for c in keep], dtype=np.float64)
+    angles = np.array([0.0 if math.isnan(c.angle_rad) else c.angle_rad for c in keep], dtype=np.float64)
+    amps = np.array([abs(c.amplitude) for c in keep], dtype=np.float64)
+    return ranges, angles, amps
 
 
 # ---------------------------------------------------------------------------------------------------------
