@@ -270,3 +270,52 @@ def test_dca_not_answering(cfg, ports, tmp_path):
         with pytest.raises(SourceError, match="did not answer SYSTEM_CONNECT"):
             Iwr6843Session(cfg, opts).start()
         assert cli.received[-1] == "sensorStop"
+
+
+# ---- Ctrl-C and the data-port (TLV) source --------------------------------------------------------------
+
+
+def test_ctrl_c_stops_sensor_then_recording_and_keeps_a_replayable_capture(capture, cfg, ports, tmp_path):
+    import os
+    import signal
+    import threading
+
+    cli, board = _emulators(capture, cfg, ports, loop=True)
+    with board, cli:
+        timer = threading.Timer(0.4, lambda: os.kill(os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            summary = record(Iwr6843Session(cfg, _options(cli.port, ports)), tmp_path / "rec")
+        finally:
+            timer.cancel()
+        assert cli.received[-1] == "sensorStop" and board.commands[-1] == d.RECORD_STOP
+    assert summary.stop_reason == "interrupted" and summary.frames > 0
+    data = (tmp_path / "rec" / "capture.bin").read_bytes()
+    looped = capture * (len(data) // len(capture) + 1)
+    assert data == looped[: len(data)]  # what the board sent, in order
+    rows = _rows(tmp_path / "rec")
+    assert len(rows) == summary.frames == len(data) // cfg.bytes_per_frame
+    assert len(list(ReplaySource(tmp_path / "rec" / "capture.bin", tmp_path / "rec" / "capture.cfg"))) == len(rows)
+
+
+def test_tlv_source_streams_range_profiles(cfg):
+    from radareye.hw import tlv
+    from radareye.hw.live import TlvSource, range_only_level_cm
+    from tests.conftest import fixture_path
+
+    stream = fixture_path("uart_tlv/xwr68xx_processed_stream_2019_12_04T21_44_51_663.dat").read_bytes()
+    ref = list(tlv.parse_stream(stream))
+    with Iwr6843CliEmulator(data_stream=stream) as emu:
+        src = TlvSource(cfg, emu.port, emu.data_port, cli_timeout_s=1.0, data_timeout_s=0.5)
+        frames = list(src)
+        assert emu.received[-1] == "sensorStop" and not emu.running
+    assert [f.frame_number for f in frames] == [f.frame_number for f in ref] == list(range(209, 310))
+    np.testing.assert_array_equal(frames[0].range_profile_db, ref[0].range_profile_db)
+    # Range-only level from frame 209: parabola through bins 57..59 of the profile (computed here by hand).
+    p = ref[0].range_profile_db
+    a, b, c = p[57], p[58], p[59]
+    vertex = 58 + 0.5 * (a - c) / (a - 2 * b + c)
+    spacing = 299792458.0 * cfg.sample_rate_hz / (2 * cfg.slope_hz_per_s * 256)
+    level_cm, r = range_only_level_cm(frames[0], radar_height_m=3.0, min_range_m=1.0, max_range_m=2.9)
+    assert r == pytest.approx(vertex * spacing, rel=1e-12)
+    assert level_cm == pytest.approx((3.0 - vertex * spacing) * 100, rel=1e-12)

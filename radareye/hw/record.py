@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from radareye.errors import SourceError
+from radareye.hw.dca1000 import AssembledFrame
 from radareye.hw.live import Iwr6843Session
 
 FRAMES_CSV_HEADER = "frame,host_time_s,lost_bytes\n"
@@ -77,19 +78,29 @@ def record(
     with bin_path.open("wb") as fbin, (out / "frames.csv").open("w", newline="") as fcsv:
         fcsv.write(FRAMES_CSV_HEADER)
         fcsv.flush()
+
+        def write(f: AssembledFrame) -> None:
+            fbin.write(f.data)
+            fbin.flush()
+            fcsv.write(f"{f.index},{f.host_time_s:.6f},{f.lost_bytes}\n")
+            fcsv.flush()
+            summary.frames += 1
+            summary.bytes_written += len(f.data)
+            summary.lost_bytes += f.lost_bytes
+            summary.frames_with_loss += f.lost_bytes > 0
+
+        def keep_rest() -> None:
+            """Whole frames held in the reorder window, then the bytes of an incomplete last frame."""
+            for f in session.assembler.flush():
+                write(f)
+            _write_tail(session, fbin, summary)
+
         try:
             session.start()
             t0 = time.monotonic()
             ended = True
             for f in session.frames():
-                fbin.write(f.data)
-                fbin.flush()
-                fcsv.write(f"{f.index},{f.host_time_s:.6f},{f.lost_bytes}\n")
-                fcsv.flush()
-                summary.frames += 1
-                summary.bytes_written += len(f.data)
-                summary.lost_bytes += f.lost_bytes
-                summary.frames_with_loss += f.lost_bytes > 0
+                write(f)
                 if max_frames is not None and summary.frames >= max_frames:
                     summary.stop_reason, ended = "frames", False
                     break
@@ -101,10 +112,10 @@ def record(
                 _write_tail(session, fbin, summary)
         except KeyboardInterrupt:
             summary.stop_reason = "interrupted"
-            _write_tail(session, fbin, summary)
+            keep_rest()
         except BaseException as exc:
             summary.stop_reason = f"error: {exc}"
-            _write_tail(session, fbin, summary)
+            keep_rest()
             raise
         finally:
             session.stop()

@@ -102,6 +102,8 @@ class Iwr6843CliEmulator:
         on_sensor_start, on_sensor_stop: called when the sensor starts / stops.
         banner: print the boot banner at start.
         mute: answer nothing at all, not even an empty line (a board held in reset, wrong port).
+        data_stream: bytes written to a second pty, the data port (:attr:`data_port`), while the sensor
+            runs (e.g. a recorded TLV stream), ``data_chunk_bytes`` every ``data_chunk_period_s``.
 
     :attr:`received` lists every line received, in order. Use as a context manager or call :meth:`start` /
     :meth:`stop`.
@@ -119,6 +121,9 @@ class Iwr6843CliEmulator:
         on_sensor_stop: Callable[[], None] | None = None,
         banner: bool = True,
         mute: bool = False,
+        data_stream: bytes = b"",
+        data_chunk_bytes: int = 768,
+        data_chunk_period_s: float = 0.001,
     ) -> None:
         self.sdk_version = sdk_version
         self.platform = platform
@@ -131,6 +136,12 @@ class Iwr6843CliEmulator:
         self.on_sensor_stop = on_sensor_stop
         self.banner = banner
         self.mute = mute
+        self.data_stream = bytes(data_stream)
+        self.data_chunk_bytes = int(data_chunk_bytes)
+        self.data_chunk_period_s = float(data_chunk_period_s)
+        self.data_port = ""
+        self._data_fds = (-1, -1)
+        self._data_thread: threading.Thread | None = None
         self.received: list[str] = []
         self.seen: set[str] = set()
         self._master = -1
@@ -152,13 +163,40 @@ class Iwr6843CliEmulator:
             )
         self._thread = threading.Thread(target=self._run, name="iwr6843-cli-emulator", daemon=True)
         self._thread.start()
+        if self.data_stream:
+            m, sl = os.openpty()
+            tty.setraw(sl)
+            self._data_fds = (m, sl)
+            self.data_port = os.ttyname(sl)
+            self._data_thread = threading.Thread(target=self._run_data, name="iwr6843-data-emulator", daemon=True)
+            self._data_thread.start()
         return self
+
+    def _run_data(self) -> None:
+        pos = 0
+        while not self._stop.is_set() and pos < len(self.data_stream):
+            if self.running and self._data_fds[0] >= 0:
+                chunk = self.data_stream[pos : pos + self.data_chunk_bytes]
+                try:
+                    os.write(self._data_fds[0], chunk)
+                except OSError:
+                    return
+                pos += len(chunk)
+            self._stop.wait(self.data_chunk_period_s)
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
+        for t in (self._thread, self._data_thread):
+            if t is not None:
+                t.join(timeout=2.0)
         self._close_fds()
+        for fd in self._data_fds:
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._data_fds = (-1, -1)
 
     def vanish(self) -> None:
         """Close the pty now, as an unplugged cable would."""
