@@ -178,6 +178,10 @@ def test_container_paths_are_left_to_the_analytic_model(cfg, traced_metal_table)
     surface_range_m = 0.35 - (0.002 + 0.05)
     full = traced_metal_table.traced_echoes(state, include_container=True)
     k = shortest(full, "liquid")
+    # the foot point is the centre vertex of the fan-triangulated disc: one path, not one per triangle
+    assert (
+        sum(1 for lbl, u in zip(full.label, full.direction, strict=True) if lbl == "rt:liquid" and u[2] > 1 - 1e-9) == 1
+    )
     assert full.delay_s[k] * C_M_PER_S / 2 == pytest.approx(surface_range_m, abs=1e-6)
     assert abs(full.amplitude[k]) == pytest.approx(abs(image_method_amplitude(cfg, "water", surface_range_m)), rel=0.01)
     kept = traced_metal_table.traced_echoes(state)
@@ -302,3 +306,14 @@ def test_multi_bounce_paths_come_in_reciprocal_pairs(cfg, pour_states) -> None:
         paired = {k for pair in _pairs(done) for k in pair}
         assert set(multi) <= paired, [done.label[k] for k in set(multi) - paired]
     assert len(mismatch_db) >= 3 and np.median(mismatch_db) < 1.5, mismatch_db
+
+
+def test_a_specular_point_on_shared_triangles_is_one_path(cfg, traced_metal_table, pour_states) -> None:
+    """Frame 230 of pour-basic-v1: the surface's specular point falls on the centre vertex of the liquid's
+    fan triangles and Sionna returns the path twice (directions 1e-4 apart); the synthesizer keeps one."""
+    e = traced_metal_table.traced_echoes(pour_states[230], include_container=True)
+    k = shortest(e, "liquid")
+    raw_tau = traced_metal_table.last_paths.tau.numpy().reshape(-1)
+    assert np.sum(np.abs(raw_tau - e.delay_s[k]) < 1e-14) >= 1
+    same = [i for i, lbl in enumerate(e.label) if lbl == "rt:liquid" and abs(e.delay_s[i] - e.delay_s[k]) < 1e-14]
+    assert same == [k]

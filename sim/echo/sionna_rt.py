@@ -445,6 +445,9 @@ class SionnaSynthesizer:
         tau, amp, vel = tau[idx], amp[idx], -doppler[idx] * self.wavelength_m / 2.0
         labels = [labels[i] for i in idx]
         chains = [chains[i] for i in idx]
+        uniq = _unique_paths(tau, u_arr, u_dep, chains)
+        tau, amp, vel, u_arr, u_dep = tau[uniq], amp[uniq], vel[uniq], u_arr[uniq], u_dep[uniq]
+        labels, chains = [labels[i] for i in uniq], [chains[i] for i in uniq]
         if self.complete_reciprocal:
             tau, amp, vel, u_arr, u_dep, labels = _complete_reciprocal(tau, amp, vel, u_arr, u_dep, labels, chains)
         pat = self.adc.antenna
@@ -490,6 +493,27 @@ class SionnaSynthesizer:
         """The raw ADC frame of ``state``: complex64 [chirps, rx, samples] in ADC counts (fading and noise
         from ``rng``), through the same :class:`sim.echo.adc.AdcSynthesis` as the analytic synthesizer."""
         return self.adc(self.echoes(state, rng), rng)
+
+
+def _unique_paths(
+    tau: np.ndarray, u_arr: np.ndarray, u_dep: np.ndarray, chains: list[tuple[int, ...]], tol_s: float = 1e-14
+) -> np.ndarray:
+    """Indices of the paths to keep when the same path was found twice (a specular point on an edge or a
+    vertex shared by several triangles, e.g. the centre of a fan-triangulated disc validates once per
+    triangle; the float32 image-method solutions then differ by up to ~1e-4 in direction): same object
+    chain, delay within ``tol_s`` (3 um of path) and directions within 1e-3 (0.06 deg)."""
+    keep: list[int] = []
+    for p in range(len(tau)):
+        duplicate = any(
+            chains[q] == chains[p]
+            and abs(tau[q] - tau[p]) < tol_s
+            and np.abs(u_arr[q] - u_arr[p]).max() < 1e-3
+            and np.abs(u_dep[q] - u_dep[p]).max() < 1e-3
+            for q in keep
+        )
+        if not duplicate:
+            keep.append(p)
+    return np.array(keep, dtype=int)
 
 
 def _complete_reciprocal(
