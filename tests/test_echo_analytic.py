@@ -254,3 +254,25 @@ def test_rim_matches_a_numerical_po_integral_over_the_torus(offset_m):
     field = (1j * k * gamma / (2 * math.pi)) * np.sum(np.where(cos > 0, np.exp(-2j * k * d) * cos / d**2 * da, 0))
     ref = field * (2 * math.pi / k) / (4 * math.pi)
     assert abs(20 * np.log10(abs(model) / abs(ref))) < (1.5 if offset_m < 0.004 else 3.5), (abs(model), abs(ref))
+
+
+def test_double_bounce_via_the_surface_follows_the_image_geometry():
+    cfg = default_config()
+    syn = AnalyticSynthesizer(cfg)
+    # a vertical metal plate (a finger) above the opening, its face towards the axis: with the liquid
+    # surface it forms a dihedral, radar -> plate -> surface -> radar and the reverse
+    rot = np.array([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])  # body z = world -x
+    finger = Box("finger", Pose(np.array([0.03, 0.0, 0.15]), rot), np.array([0.02, 0.01, 0.002]), "aluminium")
+    level = 0.03
+    e = syn.echoes(_state(level, gripper=[finger]))
+    d, a = _by_label(e, "double")
+    assert len(d) == 2 and d[0] == d[1]
+    face = np.array([0.03 - 0.002, 0.0, 0.15])
+    radar = np.array([0.0, 0.0, 0.305])
+    image = radar.copy()
+    image[2] = 2 * (0.005 + level) - radar[2]  # the radar mirrored in the surface plane
+    assert d[0] * C == pytest.approx(np.linalg.norm(face - radar) + np.linalg.norm(image - face), abs=1e-9)
+    assert np.all(np.abs(a) < (C / cfg.center_freq_hz) / (4 * math.pi * d[0] * C))  # below the mirror limit
+    # moved outside the opening, the bounce point misses the liquid: no double bounce
+    far = Box("finger", Pose(np.array([0.12, 0.0, 0.15]), rot), np.array([0.02, 0.01, 0.002]), "aluminium")
+    assert "double" not in set(syn.echoes(_state(level, gripper=[far])).label)

@@ -672,11 +672,17 @@ class AnalyticSynthesizer:
         """radar -> facet -> surface -> radar (and reverse): bistatic PO towards the radar's image."""
         h, foot = surf
         img = r0 - 2.0 * h * normal
+        # the facet must face both the radar and its image below the surface
+        sel = np.flatnonzero(
+            (np.einsum("ij,ij->i", normals, r0 - centres) > 0) & (np.einsum("ij,ij->i", normals, img - centres) > 0)
+        )
+        if sel.size == 0:
+            return
+        centres, normals, t1, t2 = centres[sel], normals[sel], t1[sel], t2[sel]
+        len1, len2, gammas, shape = len1[sel], len2[sel], gammas[sel], shape[sel]
         r1, u1 = _unit(centres - r0)
         r2, u2 = _unit(img - centres)
-        ok = (-np.einsum("ij,ij->i", normals, u1) > 0) & (np.einsum("ij,ij->i", normals, u2) > 0)
-        if not ok.any():
-            return
+        ok = np.ones(sel.size, dtype=bool)
         # bounce point on the surface plane along facet -> image
         hf = (centres - foot) @ normal  # facet height above the surface
         ok &= hf > 0

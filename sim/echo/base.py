@@ -25,7 +25,8 @@ class Echoes:
     Attributes:
         delay_s: float64 [P], round-trip delay referenced to the array's phase centre (RX0) [s].
         amplitude: complex128 [P], received voltage relative to the transmitted one at the centre
-            frequency, everything included (antenna gains, reflection, spreading, roughness).
+            frequency for isotropic antennas (reflection, spreading, roughness included); the TX/RX element
+            patterns are applied from ``direction`` by :class:`sim.echo.adc.AdcSynthesis`.
         direction: float64 [P, 3], unit vectors in the radar frame pointing from the radar towards where
             each path arrives from (x along the array, z the boresight).
         velocity_m_per_s: float64 [P], rate of change of the one-way path length (half the round-trip
