@@ -150,14 +150,20 @@ def run_demo(args: argparse.Namespace) -> int:
     return 1 if summary["n_failed"] == summary["n_trials"] else 0
 
 
+#: options of the demo's small learned model (the full default training takes ~8 min on 2 busy cores):
+#: one seed per case of the training suite and a few epochs.
+DEMO_TRAIN_OPTIONS = ("--seeds", "1", "--epochs", "5")
+
+
 def _train_learned(model: Path) -> bool:
-    """Train the learned baseline with its own command (``radareye train-learned --out MODEL``, its default
-    training suite, disjoint from the evaluation suites); True when a model was saved."""
+    """Train a small learned baseline with its own command (``radareye train-learned --out MODEL`` plus
+    :data:`DEMO_TRAIN_OPTIONS`, its default training suite, disjoint from the evaluation suites); True when
+    a model was saved."""
     from radareye.cli.main import build_parser
 
     parser = build_parser()
     try:
-        train_args = parser.parse_args(["train-learned", "--out", str(model)])
+        train_args = parser.parse_args(["train-learned", "--out", str(model), *DEMO_TRAIN_OPTIONS])
     except SystemExit:
         print("radareye demo: `radareye train-learned` is not available", file=sys.stderr)
         return False
