@@ -28,8 +28,9 @@ Terms (``label``) and their sources:
   ``diffuse_points`` Rayleigh-fading scatterers inside the first Fresnel zone ``sqrt(lambda h / 2)``.
 - ``bottom``: the container bottom. When empty it is the first interface (mirror + edge ring, reflection
   of the bottom as a slab, :func:`sim.materials.slab_reflection_transmission`). Under liquid it is seen
-  through the surface: ``Gamma_bottom (1 - Gamma_liquid^2) exp(-2 k0 n'' L)``, delayed by the optical depth
-  ``n' L``: water hides it beyond ~1.5 mm (0.16 mm power penetration), oil (``eps ~ 2.5``) shows it through.
+  through the surface: ``Gamma_liquid/bottom (1 - Gamma_liquid^2) exp(-2 k0 n'' L)``, delayed by the optical
+  depth ``n' L``, spread over the apparent depth ``L / n'``: water hides it beyond ~1.5 mm (0.16 mm power
+  penetration), oil (``eps ~ 2.5``) shows it through.
   The edge factor of the on-axis disc is applied as a scalar at the centre frequency (one path).
 - ``table_below``: the table seen through an empty container's bottom (slab transmission squared).
 - ``rim``: the rounded top of the target's wall, a torus of minor radius ``t/2``: per unit length a
@@ -595,10 +596,14 @@ class AnalyticSynthesizer:
                 n_l = complex(n_l.real, -abs(n_l.imag))
                 att = math.exp(-2.0 * self.k * abs(n_l.imag) * level)
                 if att > 1e-4:
-                    hb = float(axis @ (r0 - base)) + (n_l.real - 1.0) * level
-                    amp = self._mirror_amp(g_bottom_total * (1.0 - g_liq**2) * att, hb)
-                    re2 = hb * hb + a_in * a_in
-                    edge = 1.0 - hb * hb / re2 * np.exp(-2j * self.k * (math.sqrt(re2) - hb))
+                    h_air = float(axis @ (r0 - base)) - level
+                    hb = h_air + n_l.real * level  # optical (delay) distance
+                    hs = h_air + level / n_l.real  # paraxial spreading distance (apparent depth L / n')
+                    n_b = np.sqrt(_eps(tgt.material, f))
+                    g_lb = (n_l - n_b) / (n_l + n_b)  # liquid / bottom interface
+                    amp = self._mirror_amp(g_lb * (1.0 - g_liq**2) * att, hs)
+                    re2 = hs * hs + a_in * a_in
+                    edge = 1.0 - hs * hs / re2 * np.exp(-2j * self.k * (math.sqrt(re2) - hs))
                     paths.add(2.0 * hb, amp * edge, base, 0.0, "bottom")
         else:
             normal = axis
