@@ -11,7 +11,9 @@ Frames with lost bytes (``RadarFrame.lost_bytes > 0``: zero-filled in transport)
 spectrum is formed, neither the clutter filter nor the tracker sees them (a zero-filled chirp would enter
 the clutter background and pull the path), and :meth:`Pipeline.process` returns ``LevelEstimate.none()``
 (NaN: the CLI writes an empty level). The tracker's next update then spans the gap (its rate bound uses the
-frames' times). Frames whose spectrum is unusable (all zero) also give NaN, decided by the tracker.
+frames' times). An all-zero frame (a dead capture, nothing was measured) is skipped the same way: after a
+clutter filter it would otherwise turn into the negated background and produce a made-up level. Frames whose
+spectrum is unusable (non-finite) also give NaN, decided by the tracker.
 """
 
 from __future__ import annotations
@@ -93,8 +95,9 @@ class Pipeline:
         return self.beamformer.process(frame)
 
     def process(self, frame: RadarFrame) -> LevelEstimate:
-        """One raw frame -> its level estimate (NaN for frames with lost bytes; see the module docstring)."""
-        if not frame.complete:
+        """One raw frame -> its level estimate (NaN for frames with lost bytes or all-zero samples; see the
+        module docstring)."""
+        if not frame.complete or not frame.adc.any():
             self.last_spectrum = None
             self.frames_skipped += 1
             return LevelEstimate.none()

@@ -73,3 +73,14 @@ def test_pipeline_with_adaptive_clutter_runs_and_tracks() -> None:
     ests = [pipe.process(_frame(k, 0.03 + 1e-4 * k, rng)) for k in range(30)]
     assert pipe.last_spectrum is not None and pipe.last_spectrum.power.shape == pipe.grid.shape
     assert abs(ests[-1].level_cm - (3.0 + 0.01 * 29)) < 0.2
+
+
+def test_all_zero_frame_gives_no_estimate_even_after_a_clutter_filter() -> None:
+    """A dead frame minus a learnt background would be the negated background: it must give NaN instead."""
+    rng = np.random.default_rng(4)
+    pipe = Pipeline(CFG, GEO, "peak", clutter="adaptive")
+    for k in range(10):
+        assert pipe.process(_frame(k, 0.03, rng)).valid
+    dead = RadarFrame(10, 0.2, np.zeros(CFG.frame_shape, np.complex64))
+    assert not pipe.process(dead).valid
+    assert pipe.process(_frame(11, 0.03, rng)).valid

@@ -112,8 +112,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     g.add_argument(
         "--clutter",
-        default="none",
-        help="static-clutter filter: none (default), adaptive, first-frames (radareye.dsp.clutter)",
+        default="adaptive",
+        help="static-clutter filter (radareye.dsp.clutter): adaptive (default; learns the rim, table and leakage, "
+        "never the surface), none, first-frames",
     )
     g.add_argument("--window", default="hann", choices=["none", "hann"], help="beamformer sample window (hann)")
     o = p.add_argument_group("output")
