@@ -23,8 +23,10 @@ Processing of one frame (all linear algebra in numpy / scipy)
      needs, with about K / D samples per antenna;
    - ``_basis``: the first ``n_basis`` discrete prolate spheroidal (Slepian) sequences of the band,
      modulated to the window centre: an orthonormal basis of the signals best concentrated in the band.
-     Noise stays white in it and an out-of-band echo (the TX->RX leakage) is suppressed by > 60 dB. The
-     least-squares fit runs here, with the exact model e(omega) @ conj(basis) (no approximation).
+     Noise stays white in it; an echo in the band keeps >= -0.5 dB of its energy, echoes well outside are
+     suppressed by 28-41 dB (numbers in ``__init__``; static echoes inside the band are learned as clutter).
+     The least-squares fit runs here, with the exact model e(omega) @ conj(basis) (tabulated, see
+     ``_columns``).
 
 2. **ESPRIT** (initial poles) on the decimated samples: Hankel matrices of the 4 antennas stacked side by
    side (the antennas as extra snapshots: spatial smoothing) plus their forward-backward copies, one SVD,
@@ -194,6 +196,7 @@ class EspritStage(MeasureStage):
         from scipy.signal.windows import dpss
 
         self.max_order = int(max_order)
+        self.guard_bins = float(guard_bins)
         self.static_max_order = int(static_max_order)
         self.n_iter = int(n_iter)
         self.use_static = bool(use_static)
@@ -233,6 +236,8 @@ class EspritStage(MeasureStage):
         d = self.decimation
         if d > 1:
             taps = 4 * d + 1
+            # pass band over the whole decimated band so that the noise stays white for MDL; the transition
+            # band aliases in, which only affects ESPRIT's start (a spurious start is pruned by the fit)
             cutoff = min(0.95, max(half_bins / (n_k / 2.0), 1.2 / d))
             h = firwin(taps, cutoff)
         else:
@@ -247,8 +252,11 @@ class EspritStage(MeasureStage):
         self.n_dec = n_dec
 
         # Least-squares branch: modulated Slepian basis of the band (orthonormal, white noise).
-        nw = half_bins
-        n_basis = max(4, int(math.floor(2.0 * nw)))
+        # time-bandwidth NW one bin wider than the band, 2 NW - 1 tapers (all but the last > 99 % concentrated):
+        # for a 0.20-0.42 m window an echo in the window keeps >= -0.2 dB of its energy, in the guard >= -0.5 dB,
+        # while one 7 bins from the centre (the TX->RX leakage at 2 cm) keeps -28 dB and 17 bins -41 dB
+        nw = half_bins + 1.0
+        n_basis = max(4, int(math.floor(2.0 * nw)) - 1)
         tapers = dpss(n_k, nw, n_basis)  # [n_basis, K], orthonormal rows
         self._basis_c = np.ascontiguousarray((tapers * np.conj(mix)[None, :]).conj().T)  # [K, n_basis]
         self.n_basis = n_basis
@@ -424,17 +432,18 @@ class EspritStage(MeasureStage):
             sp = self._sin_phi(amps[q:])
         return om, sp, amps[q:], amps[:q], nv, om_std
 
-    def _in_band(self, omega: np.ndarray) -> np.ndarray:
+    def _in_band(self, omega: np.ndarray, guard_bins: float = 0.5) -> np.ndarray:
+        """Poles whose range lies in the range window widened by ``guard_bins`` on each side."""
         lo, hi = self.range_window
         r = omega / self.beta
-        g = 0.5 * self.bin_m
+        g = guard_bins * self.bin_m
         return (r > lo - g) & (r < hi + g)
 
-    def _initial_poles(self, y: np.ndarray, max_order: int) -> np.ndarray:
-        """ESPRIT poles [rad/sample] inside the window from the decimated samples y [M, n_dec]."""
+    def _initial_poles(self, y: np.ndarray, max_order: int, guard_bins: float = 0.5) -> np.ndarray:
+        """ESPRIT poles [rad/sample] within ``guard_bins`` of the window from the decimated samples y [M, n_dec]."""
         z = esprit_poles(y, None, max_order)
         omega = self.omega_c + np.angle(z) / self.decimation
-        return self._merge(np.sort(omega[self._in_band(omega)]))
+        return self._merge(np.sort(omega[self._in_band(omega, guard_bins)]))
 
     def _seed(self, omega: np.ndarray, prior_range_m: float | None) -> np.ndarray:
         """Add a free pole at the prior when no initial pole lies within ``seed_bins`` of it (ESPRIT on one
@@ -518,7 +527,9 @@ class EspritStage(MeasureStage):
         yb_all = (xs.reshape(-1, self.n_k) @ self._basis_c).reshape(n_t, self.n_rx, self.n_basis)
         yb_mean = yb_all.mean(axis=0)
         noise_var = float(np.mean(np.abs(yb_all - yb_mean) ** 2) * n_t / (n_t - 1))
-        omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order)
+        # static echoes anywhere in the band (the window plus its guard) are learned: an echo just outside
+        # the window still reaches the basis and must be in the model
+        omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order, self.guard_bins + 1.0)
         none = np.zeros(0)
         empty = np.zeros((0, self.n_rx), dtype=np.complex128)
         om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, noise_var / n_t)
