@@ -29,32 +29,43 @@ Processing of one frame (all linear algebra in numpy / scipy)
      ``_columns``).
 
 2. **ESPRIT** (initial poles) on the decimated samples: Hankel matrices of the 4 antennas stacked side by
-   side (the antennas as extra snapshots: spatial smoothing) plus their forward-backward copies, one SVD,
-   the model order by MDL (capped by ``max_order``), the rotational invariance solved by least squares,
-   eigenvalues -> poles.
+   side (the antennas as extra snapshots: spatial smoothing) and forward-backward averaged, the
+   eigenvectors of their covariance (LAPACK ``zheevd``), the model order by MDL (capped by ``max_order``),
+   the rotational invariance solved by least squares, eigenvalues -> poles; poles closer than
+   ``min_sep_bins`` are merged.
 
 3. **Variable-projection Gauss-Newton** on the poles (amplitudes per antenna eliminated by linear least
-   squares, Kaufman's Jacobian), a few steps: the maximum-likelihood ranges in white noise, starting from
-   ESPRIT. Per-antenna complex amplitudes are free, so RX gain/phase mismatch does not bias the range. The
-   angle comes from the phase progression of those amplitudes across the antennas; the range of element 0
-   follows from the fitted common pole by adding the mean array delay (M-1)/2 * d sin(phi) / 2.
+   squares, Kaufman's Jacobian), a few steps with step halving: the maximum-likelihood ranges in white
+   noise, starting from ESPRIT. Per-antenna complex amplitudes are free, so RX gain/phase mismatch does not
+   bias the range. The model includes the wideband array term: antenna m sees the pole
+   omega_p - (m - (M-1)/2) beta d sin(phi_p) / 2, with the angle re-estimated after every step from the
+   phase progression of the amplitudes across the antennas; the reported range is that of element 0,
+   R = omega_centre / beta + (M-1)/2 * d sin(phi) / 2.
 
 Static clutter in the model, not out of the data
 ------------------------------------------------
 :meth:`EspritStage.learn_static` averages the pre-pour frames coherently (noise down by the frame count),
-finds their echoes with the same estimator at a higher order, and keeps every echo except the one nearest
-the given pre-pour surface range: rim, table, bottom, leakage leftovers. In :meth:`EspritStage.measure` the
-learned poles are *fixed columns of the model*, their per-antenna amplitudes are regularized towards the
-learned means (a Gaussian prior whose width is the learned spread plus ``clutter_drift`` of the amplitude)
-and the free poles (the surface and anything new) are fitted around them. Nothing is subtracted from the
-data, so an echo that changes (the bottom covered by liquid) does not leave a ghost: a free pole that lands
-on a clutter pole (within ``merge_bins``) is taken as a change of that clutter echo, whose amplitude is then
-released (fitted freely), and a clutter echo whose fitted amplitude left its prior by more than
-``release_sigma`` standard deviations is reported as an ordinary "echo" candidate (it may be the surface).
+finds their echoes with the same estimator at a higher order anywhere in the band, and keeps every echo
+except the one nearest the given pre-pour surface range: rim, table, bottom, leakage leftovers, each with
+its range, angle, mean per-antenna amplitude and the amplitude's spread over the frames.
 
-Complexity per frame: two [M, K] x [K, ~20-30] products, one SVD of ~[14, 240], one [P, P] eigenproblem,
-and per Gauss-Newton step one [P, K] complex exponential, one product with the basis and one small least
-squares problem.
+In :meth:`EspritStage.measure` the learned poles are *fixed columns of the model* and their per-antenna
+amplitudes are held by a Gaussian prior (width: the learned spread plus ``clutter_drift`` of the amplitude);
+the free poles (the surface, anything new) start from ESPRIT on the frame minus the mean clutter (a start
+only: nothing is subtracted from the data that is fitted) and are fitted around them (H0). When H0 looks
+wrong - a free pole sits on a static echo (``merge_bins``), the misfit exceeds what the noise explains, or no
+free echo is near the prior - a second hypothesis is fitted (H1: the static scene changed; free poles from
+ESPRIT on the raw frame, every static amplitude released, a static echo that has vanished (integrated SNR
+below ``drop_snr``) left out), and the data decide by penalized misfit (AIC). So an echo that disappears
+(the bottom covered by the liquid) leaves no ghost, where subtracting the pre-pour background would. A
+static echo whose amplitude moved away from its prior (> ``release_sigma``) is reported as an ordinary
+"echo" candidate: it may be the surface itself.
+
+Free echoes with an integrated SNR below ``min_snr`` are pruned; a free pole is seeded at the prior when
+ESPRIT found none within ``seed_bins`` (one frame's ESPRIT can merge two echoes a fraction of a bin apart).
+
+Cost per frame (typical H0 path): one [M, K] x [K, ~40] product, one Hankel covariance and a [14, 14]
+Hermitian eigenproblem, and 2-3 Gauss-Newton steps on [M, ~13, P+Q] systems with tabulated model columns.
 """
 
 from __future__ import annotations
