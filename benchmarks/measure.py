@@ -11,6 +11,7 @@ integrated SNR rho = |A_wanted|^2 * M * K / sigma^2 over the chirp-combined fram
   order) and the error of the last frame's surface candidate (the non-clutter candidate nearest the prior)
   is scored. The prior is the true range + U(-3, 3) mm, a tracker's prediction.
 - ``single``: one echo, rho 10 .. 40 dB, against the frequency-only Cramer-Rao bound.
+- ``two-echo by SNR``: the two-echo scenario again at ``--snr-sweep`` SNRs (half the trials).
 
 Reported per stage: median and p95 absolute range error [mm] by separation, by relative strength and by
 SNR, the two-echo Cramer-Rao bounds (computed here from the Fisher information of the model with unknown
@@ -192,7 +193,7 @@ def run(
             "two_echo": stats(a2[:, 2]),
             "by_sep": {f"{s:g}": stats(a2[a2[:, 0] == s, 2]) for s in seps},
             "by_rel_db": {f"{r:g}": stats(a2[a2[:, 1] == r, 2]) for r in rels_db},
-            "single_by_snr": {f"{s:g}": stats(a1[a1[:, 0] == s, 1]) for s in snrs_single_db},
+            "single_by_snr": {f"{s:g}": stats(a1[a1[:, 0] == s, 1]) for s in snrs_single_db} if a1.size else {},
             "latency_ms": float(np.median(t) * 1e3),
             "latency_p99_ms": float(np.percentile(t, 99) * 1e3),
             "latency_vs_first": float(np.median(t) / ref),
@@ -247,6 +248,26 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def run_snr_sweep(snrs_db: list[float], trials: int, stages: list[str] | None, seed: int = 0) -> dict:
+    """The two-echo scenario at several integrated SNRs: {snr: {stage: two_echo stats}}."""
+    out = {}
+    for snr in snrs_db:
+        res = run(trials, snr, snrs_single_db=(), stages=stages, seed=seed)
+        out[f"{snr:g}"] = {name: r["two_echo"] for name, r in res["stages"].items()}
+    return out
+
+
+def format_sweep(sweep: dict) -> str:
+    snrs = list(sweep)
+    names = list(next(iter(sweep.values())))
+    lines = ["two echoes (all separations and strengths) by integrated SNR: median |range error| [mm] (p95)"]
+    lines.append(f"{'stage':<12}" + "".join(f"{s + ' dB':>18}" for s in snrs))
+    for n in names:
+        cells = "".join(f"{sweep[s][n]['median_mm']:9.2f} ({sweep[s][n]['p95_mm']:6.2f})" for s in snrs)
+        lines.append(f"{n:<12}" + cells)
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.measure", description=__doc__.splitlines()[0])
     p.add_argument("--trials", type=int, default=40, help="trials per (separation, strength) cell")
@@ -255,10 +276,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=4, help="frames measured per trial (the last is scored)")
     p.add_argument("--stages", nargs="*", help="stages to run (default: all registered)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--snr-sweep", type=float, nargs="*", default=[20.0, 40.0], help="extra SNRs [dB] of the two-echo sweep"
+    )
     p.add_argument("--json", help="also write the results to this JSON file")
     a = p.parse_args(argv)
     res = run(a.trials, a.snr_db, pre_frames=a.pre_frames, frames=a.frames, stages=a.stages, seed=a.seed)
     print(format_table(res))
+    if a.snr_sweep:
+        sweep = run_snr_sweep(sorted({*a.snr_sweep, a.snr_db}), max(a.trials // 2, 4), a.stages, a.seed)
+        res["two_echo_by_snr"] = sweep
+        print()
+        print(format_sweep(sweep))
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(res, fh, indent=2)
