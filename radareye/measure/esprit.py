@@ -271,9 +271,8 @@ class EspritStage(MeasureStage):
         tapers = dpss(n_k, nw, n_basis)  # [n_basis, K], orthonormal rows
         self._basis_c = np.ascontiguousarray((tapers * np.conj(mix)[None, :]).conj().T)  # [K, n_basis]
         self.n_basis = n_basis
-        # one product gives both branches; value and derivative columns of the model in one product
+        # one product gives both branches
         self._proj = np.ascontiguousarray(np.concatenate([self._fdec, self._basis_c], axis=1))
-        self._basis2 = np.ascontiguousarray(np.concatenate([self._basis_c, (1j * k)[:, None] * self._basis_c], axis=1))
         # tables of the model column and its derivatives over the band (see _columns)
         self._tab_h = self.bin_omega / 128.0
         span = (half_bins + 2.0) * self.bin_omega
@@ -304,9 +303,6 @@ class EspritStage(MeasureStage):
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
         """Fitted common pole -> range of element 0: R = omega / beta + (M-1)/2 * d sin(phi) / 2."""
         return omega / self.beta + 0.25 * (self.n_rx - 1) * self.spacing_m * sin_phi
-
-    def _range_to_omega(self, range_m: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
-        return self.beta * (range_m - 0.25 * (self.n_rx - 1) * self.spacing_m * sin_phi)
 
     def _columns(self, omega: np.ndarray, sin_phi: np.ndarray, deriv: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """Model columns in the basis for echoes with array-centre poles ``omega`` [P] and ``sin_phi`` [P]:
