@@ -152,6 +152,23 @@ def test_learned_static_model_excludes_the_surface() -> None:
     assert model.noise_var == pytest.approx(sigma_for(30.0) ** 2, rel=0.25)
 
 
+def test_learn_static_keeps_far_echoes_and_skips_incomplete_frames() -> None:
+    """A given surface range with no echo near it excludes nothing; frames that lost bytes are counted,
+    not learned from (a zero-filled frame would bias the mean)."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(8)
+    stage = make_stage("esprit", CFG, range_window_m=WINDOW)
+    pre = [synth([(0.25, 0.5, 0.0), (0.40, 0.5, 0.0)], sigma_for(30.0), rng) for _ in range(10)]
+    broken = replace(pre[0], r=np.zeros_like(pre[0].r), complete=False)
+    model = stage.learn_static([*pre, broken], surface_range_m=0.33)
+    assert model.size == 2
+    assert math.isnan(model.surface_range_m)
+    assert model.n_frames == 10 and model.n_incomplete == 1
+    with pytest.raises(MeasureError, match="complete"):
+        stage.learn_static([broken, broken, pre[0]])
+
+
 def test_vanished_static_echo_leaves_no_ghost() -> None:
     """A static echo present before the pour (e.g. the bottom, later covered by the liquid) disappears: the
     model releases it instead of subtracting it, so no strong echo is reported where it was, and the surface
@@ -185,7 +202,7 @@ def test_bad_input_is_reported() -> None:
     stage = make_stage("esprit", CFG, range_window_m=WINDOW)
     with pytest.raises(MeasureError, match="shape"):
         stage.measure(Spectrum(power=np.zeros((1, 1)), grid=None, r=np.zeros((3, 256), np.complex64)))
-    with pytest.raises(MeasureError, match="at least 2"):
+    with pytest.raises(MeasureError, match="at least 2 complete"):
         stage.learn_static([synth([(0.3, 1.0, 0.0)], 0.1, np.random.default_rng(0))])
     with pytest.raises(MeasureError, match="range window"):
         make_stage("esprit", CFG, range_window_m=(0.5, 0.2))

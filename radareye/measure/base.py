@@ -89,7 +89,9 @@ class StaticModel:
         amplitude_std: float64 [Q], standard deviation of the amplitude over the learning frames (counts).
         noise_var: noise power per sample of one frame's r (counts^2), estimated from the learning frames.
         n_frames: number of frames learned from.
-        surface_range_m: the pre-pour surface range that was excluded (NaN when none was given).
+        surface_range_m: the pre-pour surface range that was excluded (NaN when none was given or no echo
+            was found near it).
+        n_incomplete: frames given but not learned from because they lost bytes in transport.
     """
 
     ranges_m: np.ndarray
@@ -99,6 +101,7 @@ class StaticModel:
     noise_var: float
     n_frames: int
     surface_range_m: float = math.nan
+    n_incomplete: int = 0
 
     @property
     def size(self) -> int:

@@ -178,6 +178,8 @@ class EspritStage(MeasureStage):
         seed_bins: a free pole is added at the prior when no initial pole is this close to it [bins].
         release_sigma: a clutter echo whose amplitude leaves the prior by more than this many sigma is
             reported with label "echo".
+        exclude_bins: how near [bins] a learned echo must be to the given pre-pour surface range to be taken
+            as the surface (and left out of the static model).
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -200,6 +202,7 @@ class EspritStage(MeasureStage):
         min_snr: float = 10.0,
         seed_bins: float = 0.25,
         release_sigma: float = 5.0,
+        exclude_bins: float = 0.5,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -218,6 +221,7 @@ class EspritStage(MeasureStage):
         self.min_snr = float(min_snr)
         self.seed_bins = float(seed_bins)
         self.release_sigma = float(release_sigma)
+        self.exclude_bins = float(exclude_bins)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -521,14 +525,20 @@ class EspritStage(MeasureStage):
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
 
         Args:
-            spectra: at least 2 pre-pour frames (the surface does not move).
-            surface_range_m: range of the pre-pour surface echo [m]; None keeps every echo as clutter.
+            spectra: at least 2 complete pre-pour frames (the surface does not move); frames that lost bytes
+                are not learned from (counted in ``StaticModel.n_incomplete``).
+            surface_range_m: range of the pre-pour surface echo [m]: the learned echo nearest it (within
+                ``exclude_bins``) is left out; None keeps every echo as clutter.
         Returns:
             the :class:`StaticModel`, also kept for :meth:`measure`.
         """
-        if len(spectra) < 2:
-            raise MeasureError(f"learn_static needs at least 2 pre-pour frames, got {len(spectra)}")
-        xs = np.stack([check_r(self.cfg, s) for s in spectra]).astype(np.complex128)  # [T, M, K]
+        complete = [s for s in spectra if s.complete]
+        if len(complete) < 2:
+            raise MeasureError(
+                f"learn_static needs at least 2 complete pre-pour frames, got {len(complete)} "
+                f"({len(spectra) - len(complete)} with lost bytes)"
+            )
+        xs = np.stack([check_r(self.cfg, s) for s in complete]).astype(np.complex128)  # [T, M, K]
         n_t = xs.shape[0]
         mean = xs.mean(axis=0)
         yb_all = (xs.reshape(-1, self.n_k) @ self._basis_c).reshape(n_t, self.n_rx, self.n_basis)
@@ -542,8 +552,12 @@ class EspritStage(MeasureStage):
         om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, noise_var / n_t)
         ranges = self._omega_to_range(om, sin_phi)
         keep = np.ones(om.shape[0], dtype=bool)
+        excluded = math.nan
         if surface_range_m is not None and om.shape[0]:
-            keep[int(np.argmin(np.abs(ranges - surface_range_m)))] = False
+            j = int(np.argmin(np.abs(ranges - surface_range_m)))
+            if abs(ranges[j] - surface_range_m) <= self.exclude_bins * self.bin_m:
+                keep[j] = False
+                excluded = float(surface_range_m)
         om, amps, sin_phi, ranges = om[keep], amps[keep], sin_phi[keep], ranges[keep]
         # amplitude spread over the frames, the poles held fixed
         if om.shape[0]:
@@ -561,7 +575,8 @@ class EspritStage(MeasureStage):
             amplitude_std=amp_std,
             noise_var=noise_var,
             n_frames=n_t,
-            surface_range_m=math.nan if surface_range_m is None else float(surface_range_m),
+            surface_range_m=excluded,
+            n_incomplete=len(spectra) - n_t,
         )
         self._static_omega = om
         self._static_sin = sin_phi
