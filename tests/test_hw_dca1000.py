@@ -38,6 +38,8 @@ def test_command_encoding_matches_doc_layout():
     assert d.packet_data_payload(1472, 25.0).hex() == "c005350c0000"
     with pytest.raises(ValueError):
         d.packet_data_payload(1473)
+    assert d.fpga_gen_payload(2) == d.FPGA_GEN_IWR6843
+    assert d.fpga_gen_payload(4).hex() == "0101010203" + "1e"  # xWR1443: LVDS mode 1 = 4 lanes
 
 
 def test_pcap_command_replies_and_fpga_version():

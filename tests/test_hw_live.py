@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import socket
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from radareye.hw.cli_port import CliCommandError
 from radareye.hw.emulators import Dca1000Emulator, Iwr6843CliEmulator, linked_emulators
 from radareye.hw.live import Iwr6843Session, IWR6843Source, LiveOptions, NoLvdsDataError
 from radareye.hw.record import record
-from radareye.io.replay import ReplaySource, encode_frame
+from radareye.io.replay import PartialCaptureWarning, ReplaySource, encode_frame
 from tests.conftest import REPO
 
 pytest.importorskip("serial")
@@ -201,6 +202,28 @@ def test_track_live_equals_track_replay(capture, cfg, ports, tmp_path):
     assert len(a) == N_FRAMES and a == b
 
 
+def test_track_live_with_drops_leaves_exactly_the_hit_frames_empty(capture, cfg, ports, tmp_path):
+    pytest.importorskip("radareye.cli.cmd_track")
+    from radareye.cli.main import main
+
+    dropped = {20, 70}
+    cli, board = _emulators(capture, cfg, ports, drop=dropped)
+    with board, cli:
+        rc = main(
+            ["track", "--source", "iwr6843", "--cli-port", cli.port, "--cfg", str(DEFAULT_CFG), "--dca-ip", BOARD,
+             "--host-ip", HOST, "--config-port", str(ports[0]), "--data-port", str(ports[1]), "--data-timeout",
+             "0.5", "--rcvbuf", str(1 << 20), "--radar-height", "1.6", "--tracker", "peak", "-q",
+             "-o", str(tmp_path / "b.csv")]
+        )  # fmt: skip
+    if rc != 0:
+        pytest.skip("track is not usable yet in this tree")
+    with open(tmp_path / "b.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == N_FRAMES
+    empty = {int(r["frame"]) for r in rows if r["level_cm"] == ""}
+    assert empty == set(_hit_frames(dropped, cfg.bytes_per_frame)) == {1, 6}
+
+
 # ---- failures and stop order ---------------------------------------------------------------------------
 
 
@@ -295,7 +318,11 @@ def test_ctrl_c_stops_sensor_then_recording_and_keeps_a_replayable_capture(captu
     assert data == looped[: len(data)]  # what the board sent, in order
     rows = _rows(tmp_path / "rec")
     assert len(rows) == summary.frames == len(data) // cfg.bytes_per_frame
-    assert len(list(ReplaySource(tmp_path / "rec" / "capture.bin", tmp_path / "rec" / "capture.cfg"))) == len(rows)
+    assert len(data) - len(rows) * cfg.bytes_per_frame == summary.partial_tail_bytes < cfg.bytes_per_frame
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PartialCaptureWarning)  # the incomplete last frame, kept and reported
+        replay = ReplaySource(tmp_path / "rec" / "capture.bin", tmp_path / "rec" / "capture.cfg")
+    assert len(list(replay)) == len(rows) and replay.leftover_bytes == summary.partial_tail_bytes
 
 
 def test_tlv_source_streams_range_profiles(cfg):

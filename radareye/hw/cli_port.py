@@ -128,6 +128,22 @@ def parse_version(reply: CliReply) -> VersionInfo:
     return VersionInfo(platform, sdk, reply.lines)
 
 
+def _port_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions a vanished serial port raises: OSError (pyserial's SerialException), ValueError/TypeError
+    (a closed handle) and, on POSIX, termios.error (tcdrain on a hung-up tty)."""
+    errors: tuple[type[BaseException], ...] = (OSError, ValueError, TypeError)
+    try:
+        import termios
+
+        errors += (termios.error,)
+    except ImportError:
+        pass
+    return errors
+
+
+_PORT_ERRORS = _port_errors()
+
+
 class CliPort:
     """The radar's CLI on a serial port.
 
@@ -172,7 +188,7 @@ class CliPort:
         if self._ser is not None:
             try:
                 self._ser.close()
-            except OSError:
+            except _PORT_ERRORS:
                 pass
         self._ser = None
 
@@ -190,7 +206,7 @@ class CliPort:
         try:
             self._ser.write(data)
             self._ser.flush()
-        except (OSError, ValueError) as exc:
+        except _PORT_ERRORS as exc:
             raise self._lost(exc) from None
 
     def read_until_prompt(self, timeout_s: float) -> bytes:
@@ -205,7 +221,7 @@ class CliPort:
                 )
             try:
                 chunk = self._ser.read(self._ser.in_waiting or 1)
-            except (OSError, ValueError, TypeError) as exc:
+            except _PORT_ERRORS as exc:
                 raise self._lost(exc) from None
             buf += chunk
         return bytes(buf)
@@ -215,7 +231,7 @@ class CliPort:
         try:
             waiting = self._ser.in_waiting
             return self._ser.read(waiting) if waiting else b""
-        except (OSError, ValueError, TypeError) as exc:
+        except _PORT_ERRORS as exc:
             raise self._lost(exc) from None
 
     def sync(self, timeout_s: float | None = None) -> None:

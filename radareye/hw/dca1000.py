@@ -78,6 +78,16 @@ LVDS_BUFFER_FULL_BIT = 9
 #: CONFIG_FPGA_GEN payload for the IWR6843 as TI's DCA1000 CLI sends it: log mode raw (1), 2 LVDS lanes (2),
 #: transfer mode LVDS capture (1), capture to Ethernet (2), 16-bit data (3), 30 s LVDS timeout (0x1E).
 FPGA_GEN_IWR6843 = bytes([0x01, 0x02, 0x01, 0x02, 0x03, 0x1E])
+
+
+def fpga_gen_payload(lvds_lanes: int = 2, timeout_s: int = 30) -> bytes:
+    """CONFIG_FPGA_GEN payload for a device with ``lvds_lanes`` LVDS lanes (LVDS mode 1 = 4 lanes, 2 = 2 lanes),
+    raw mode, LVDS capture over Ethernet, 16-bit data, ``timeout_s`` LVDS timeout."""
+    if lvds_lanes not in (2, 4):
+        raise ValueError(f"the DCA1000 takes 2 or 4 LVDS lanes, not {lvds_lanes}")
+    return bytes([0x01, 1 if lvds_lanes == 4 else 2, 0x01, 0x02, 0x03, int(timeout_s) & 0xFF])
+
+
 #: Largest UDP payload the DCA1000 packs into one packet (CONFIG_PACKET_DATA packet size, bytes).
 MAX_PACKET_SIZE = 1472
 #: Raw-data bytes per data packet at the maximum packet size.
@@ -476,7 +486,11 @@ class DCA1000:
             raise SourceError("DCA1000 sockets are not open")
         a = self.address
         name = COMMAND_NAMES.get(code, f"0x{code:02X}")
-        self._cmd.sendto(encode_command(code, payload), (a.dca_ip, a.config_port))
+        pkt = encode_command(code, payload)
+        try:
+            self._cmd.sendto(pkt, (a.dca_ip, a.config_port))
+        except ConnectionRefusedError:  # an ICMP error left by an earlier datagram: send again
+            self._cmd.sendto(pkt, (a.dca_ip, a.config_port))
         deadline = time.monotonic() + self.command_timeout_s
         while True:
             left = deadline - time.monotonic()

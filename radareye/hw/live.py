@@ -34,6 +34,7 @@ from radareye.constants import (
     DCA_DEFAULT_IP,
 )
 from radareye.errors import SourceError
+from radareye.estimate import LevelEstimate
 from radareye.frame import RadarFrame
 from radareye.hw import dca1000 as dca
 from radareye.hw.cli_port import DEFAULT_COMMAND_TIMEOUT_S, CliPort, CliPortLost
@@ -190,7 +191,7 @@ class Iwr6843Session:
         self._dca_connected = True
         self.fpga_version = self.dca.read_fpga_version()
         self.log(f"DCA1000 FPGA version {self.fpga_version}")
-        self.dca.config_fpga(dca.FPGA_GEN_IWR6843)
+        self.dca.config_fpga(dca.fpga_gen_payload(self.config.device.lvds_lanes))
         self.dca.config_packet(dca.MAX_PACKET_SIZE, self.options.packet_delay_us)
         self.dca.record_start()
         self.start_time_s = time.time()
@@ -400,6 +401,9 @@ def range_only_level_cm(
 class TlvSource:
     """Live processed output of the SDK 3.x demo on its data port: :class:`RangeProfileFrame` per frame.
 
+    ``range_only = True`` tells a consumer (e.g. ``radareye track``) that frames carry a range profile
+    instead of raw ADC: estimate with :meth:`level_estimate`.
+
     For users without a DCA1000: the cfg is sent whole (``sensorStart`` included) over the CLI port, the data
     port (921600 baud) is parsed with :class:`radareye.hw.tlv.TlvParser`. It yields range profiles, not raw
     ADC (no :class:`RadarFrame`): feed them to :func:`range_only_level_cm`. ``close`` sends ``sensorStop``.
@@ -427,6 +431,22 @@ class TlvSource:
 
         p = config.profile
         self.bin_spacing_m = range_bin_spacing_m(p.num_adc_samples, p.sample_rate_hz, p.slope_hz_per_s)
+
+    range_only = True
+
+    def level_estimate(
+        self,
+        frame: RangeProfileFrame,
+        radar_height_m: float,
+        min_range_m: float = 0.05,
+        max_range_m: float | None = None,
+    ) -> LevelEstimate:
+        """:func:`range_only_level_cm` as a :class:`LevelEstimate` (confidence 0.5: range-only, see its limits);
+        the search runs from ``min_range_m`` to ``max_range_m`` (default: the radar height)."""
+        level_cm, r = range_only_level_cm(frame, radar_height_m, min_range_m, max_range_m or radar_height_m)
+        if not math.isfinite(level_cm):
+            return LevelEstimate.none()
+        return LevelEstimate(level_cm, (-1, int(round(r / frame.bin_spacing_m))), 0.5, r)
 
     @classmethod
     def add_arguments(cls, parser: argparse.ArgumentParser) -> None:
