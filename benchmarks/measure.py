@@ -10,7 +10,8 @@ integrated SNR rho = |A_wanted|^2 * M * K / sigma^2 over the chirp-combined fram
   then changed); then it measures ``--frames`` frames of the new scene (a stateful stage sees them in
   order) and the error of the last frame's surface candidate (the non-clutter candidate nearest the prior)
   is scored. The prior is the true range + U(-3, 3) mm, a tracker's prediction.
-- ``single``: one echo, rho 10 .. 40 dB, against the frequency-only Cramer-Rao bound.
+- ``single``: one echo, rho 10 .. 40 dB, 3 x ``--trials`` frames per SNR, against the frequency-only
+  Cramer-Rao bound (all stages see the same frames, so their medians share the luck of the draw).
 - ``two-echo by SNR``: the two-echo scenario again at ``--snr-sweep`` SNRs (half the trials).
 
 Reported per stage: median and p95 absolute range error [mm] by separation, by relative strength and by
@@ -162,7 +163,7 @@ def run(
                         err = miss if best is None else abs(best.range_m - r_s)
                     two[name].append((sep, rel, err))
     for snr in snrs_single_db:
-        for _ in range(trials):
+        for _ in range(3 * trials):  # single echoes are cheap: three times the trials
             r_s = CENTRE_M + rng.uniform(-0.5, 0.5) * bin_m
             a_s = np.exp(2j * math.pi * rng.uniform())
             sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10 ** (snr / 10.0))
