@@ -47,11 +47,18 @@ Conversion of a Sionna path to an :class:`~sim.echo.base.Echoes` row:
 - ``label`` = ``rt:`` + the roles touched, in order, joined by ``+`` (``rt:gripper``, ``rt:source``,
   ``rt:source+liquid``, ``rt:table``, ...).
 
-Cost (2-core CPU, shared): first solve of a new scene 0.1-1.8 s (JIT; kernels cached under ``~/.drjit``),
-later solves of the pouring scene ~35 ms specular-only, ~75-105 ms with diffraction (the default), which
-finds the gripper/source returns that pure specular reflection misses. ``python -m sim.echo.sionna_rt``
-measures it. With diffraction the set of paths found is not converged in the ray count: doubling
-``samples_per_src`` from 1e5 changed the traced clutter's total power by up to 3.8 dB on some frames.
+Path bookkeeping: a path Sionna returns twice (a specular point on a vertex shared by several triangles)
+is kept once; a multi-bounce path whose reciprocal twin the ray launch missed gets it added
+(``complete_reciprocal``). The set of paths found is not converged in the ray count with diffraction
+on: over 17 pouring frames (60-380, every 20th) the traced clutter's total power (ISK gains) with 1e5
+rays was within 1 dB of 1e6 rays on 11 frames, 2.3-8 dB low on 5 and 30 dB low on one (a missed
+gripper+source path); 3e6 rays lost a path that 1e6 found. Raise ``samples_per_src`` (cost ~linear)
+where single frames matter.
+
+Cost (2-core CPU shared with other jobs, load 3-7): first solve of a new scene 1-3.3 s with a cold kernel
+cache (``~/.drjit``), 0.1-1 s warm; later solves of the pouring scene ~35 ms specular-only and 75-105 ms
+with diffraction (the default) at load ~3, 150-220 ms at load ~6.5; 1e6 rays ~3.7x the 1e5 time. The
+vertex/velocity update is ~1.5 ms (6-16 ms under load). ``python -m sim.echo.sionna_rt`` measures it.
 
 Dr.Jit's LLVM backend needs Debian's libLLVM 19: ``DRJIT_LIBLLVM_PATH`` is set to it before the first import
 (only when unset and the file exists), and the ``llvm_ad_mono_polarized`` variant is selected before
