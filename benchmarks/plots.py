@@ -72,8 +72,8 @@ def _setup() -> Any:
     return plt
 
 
-def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write every figure the folder has data for; returns the files written (PNG and PDF).
+def plot_results(results_dir: str | Path, out_dir: str | Path | None = None, dpi: int = 300) -> list[Path]:
+    """Write every figure the folder has data for; returns the files written (PNG at ``dpi`` and PDF).
 
     Raises :class:`benchmarks.runner.BenchError` when the folder is not a results folder.
     """
@@ -95,7 +95,7 @@ def plot_results(results_dir: str | Path, out_dir: str | Path | None = None) -> 
             fig.set_layout_engine("none")
             for ext in ("png", "pdf"):
                 p = out / f"{name}.{ext}"
-                fig.savefig(p, bbox_inches="tight")
+                fig.savefig(p, bbox_inches="tight", dpi=dpi)
                 written.append(p)
             plt.close(fig)
     (out / "README.txt").write_text(

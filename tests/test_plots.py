@@ -33,7 +33,7 @@ def test_plot_from_moved_results_folder(tmp_path) -> None:
     )
     moved = tmp_path / "elsewhere"
     shutil.copytree(tmp_path / "run", moved)  # nothing but the folder is needed
-    files = plot_results(moved)
+    files = plot_results(moved, dpi=100)
     names = {p.name for p in files}
     for stem in EXPECTED:
         assert f"{stem}.png" in names and f"{stem}.pdf" in names, stem
@@ -42,8 +42,8 @@ def test_plot_from_moved_results_folder(tmp_path) -> None:
         if p.suffix == ".pdf":
             assert p.read_bytes()[:5] == b"%PDF-"
     img = imread(moved / "figures" / "fig6b_errors.png")
-    width_in = img.shape[1] / 300.0
-    assert 3.0 < width_in < 4.2  # a paper column, 3.5 in at 300 dpi (tight bounding box)
+    width_in = img.shape[1] / 100.0
+    assert 3.0 < width_in < 4.2  # a paper column, 3.5 in (tight bounding box)
 
 
 def test_missing_data_skips_figures_with_a_note(tmp_path) -> None:
@@ -54,7 +54,7 @@ def test_missing_data_skips_figures_with_a_note(tmp_path) -> None:
     run_suite(
         parse_suite(only_static, "s.toml"), tmp_path, executor="inline", fn=toy_trial, progress_stream=io.StringIO()
     )
-    names = {p.stem for p in plot_results(tmp_path)}
+    names = {p.stem for p in plot_results(tmp_path, dpi=72)}
     assert "fig5_static" in names and "fig6c_latency" in names
     assert "fig2_spectra" not in names
     note = (tmp_path / "figures" / "README.txt").read_text()
