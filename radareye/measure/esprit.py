@@ -277,6 +277,7 @@ class EspritStage(MeasureStage):
         self.n_basis = n_basis
         # one product gives both branches
         self._proj = np.ascontiguousarray(np.concatenate([self._fdec, self._basis_c], axis=1))
+        self._proj64 = self._proj.astype(np.complex64)
         # tables of the model column and its derivatives over the band (see _columns)
         self._tab_h = self.bin_omega / 128.0
         span = (half_bins + 2.0) * self.bin_omega
@@ -590,8 +591,10 @@ class EspritStage(MeasureStage):
 
         ``prior_range_m`` seeds a free pole when ESPRIT found none near it (e.g. the surface within
         ``merge_bins`` of nothing but noise-level evidence)."""
-        x = check_r(self.cfg, spectrum).astype(np.complex128)
-        both = x @ self._proj
+        x = check_r(self.cfg, spectrum)
+        # the one K-length product in single precision (r is complex64 ADC data; its rounding, ~1e-7 of the
+        # signal, is far below any noise), everything after it in double precision
+        both = (x.astype(np.complex64, copy=False) @ self._proj64).astype(np.complex128)
         y = both[:, : self.n_dec]  # decimated samples [M, n_dec] (ESPRIT)
         yb = both[:, self.n_dec :]  # the frame in the band basis [M, n_basis] (least squares)
         st = self.static if self.use_static else None
