@@ -17,7 +17,9 @@ integrated SNR rho = |A_wanted|^2 * M * K / sigma^2 over the chirp-combined fram
 Reported per stage: median and p95 absolute range error [mm] by separation, by relative strength and by
 SNR, the two-echo Cramer-Rao bounds (computed here from the Fisher information of the model with unknown
 complex amplitudes; "free": both ranges unknown, "known pole": the interferer's range known), and the
-stage's median / p99 latency per frame [ms] on one core (BLAS threads pinned to 1 before numpy loads).
+stage's median / p99 latency per frame [ms] on one core (BLAS threads limited to 1 before numpy loads, the
+process pinned to one CPU), the stages timed interleaved on the same frames, with the ratio to the first
+stage (``peak``). The machine's load average is printed: on a shared machine absolute times vary, ratios less.
 """
 
 from __future__ import annotations
@@ -282,6 +284,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--json", help="also write the results to this JSON file")
     a = p.parse_args(argv)
+    try:  # "one core": BLAS pools are limited to one thread above, the process is pinned to one CPU here
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
+    print(f"one CPU, BLAS threads 1; 1-min load average of the machine at the start: {load:.1f}")
     res = run(a.trials, a.snr_db, pre_frames=a.pre_frames, frames=a.frames, stages=a.stages, seed=a.seed)
     print(format_table(res))
     if a.snr_sweep:
