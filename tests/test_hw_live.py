@@ -305,12 +305,22 @@ def test_ctrl_c_stops_sensor_then_recording_and_keeps_a_replayable_capture(captu
 
     cli, board = _emulators(capture, cfg, ports, loop=True)
     with board, cli:
-        timer = threading.Timer(0.4, lambda: os.kill(os.getpid(), signal.SIGINT))
-        timer.start()
+        done = threading.Event()
+
+        def interrupt_when_streaming() -> None:  # Ctrl-C once 5 frames were written
+            csv_path = tmp_path / "rec" / "frames.csv"
+            while not done.wait(0.01):
+                if csv_path.exists() and len(csv_path.read_text().splitlines()) > 5:
+                    os.kill(os.getpid(), signal.SIGINT)
+                    return
+
+        watcher = threading.Thread(target=interrupt_when_streaming, daemon=True)
+        watcher.start()
         try:
             summary = record(Iwr6843Session(cfg, _options(cli.port, ports)), tmp_path / "rec")
         finally:
-            timer.cancel()
+            done.set()
+            watcher.join()
         assert cli.received[-1] == "sensorStop" and board.commands[-1] == d.RECORD_STOP
     assert summary.stop_reason == "interrupted" and summary.frames > 0
     data = (tmp_path / "rec" / "capture.bin").read_bytes()

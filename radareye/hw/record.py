@@ -80,10 +80,12 @@ def record(
         fcsv.flush()
 
         def write(f: AssembledFrame) -> None:
-            fbin.write(f.data)
-            fbin.flush()
+            # The row first: if the run dies in between, a row without data is harmless to a replay, data
+            # without its row would lose the frame's loss flag.
             fcsv.write(f"{f.index},{f.host_time_s:.6f},{f.lost_bytes}\n")
             fcsv.flush()
+            fbin.write(f.data)
+            fbin.flush()
             summary.frames += 1
             summary.bytes_written += len(f.data)
             summary.lost_bytes += f.lost_bytes
