@@ -124,6 +124,8 @@ def test_tdm_combines_first_tx_only():
     adc[0::2] = 1.0  # first TX chirps
     adc[1::2] = 100.0  # second TX chirps: must not enter
     np.testing.assert_allclose(bf.combine(adc), 1.0)
+    with pytest.raises(RadarEyeError, match="first TX"):
+        bf.combine(adc[:5])
 
 
 def test_default_grid_covers_container_and_excludes_leakage(cfg):

@@ -73,7 +73,7 @@ def test_range_error_within_2x_of_crb(cfg):
     n_rx, k = 4, f.shape[0]
     res = cfg.range_resolution_m
     bw = cfg.sampled_bandwidth_hz
-    for snr_db in (10, 20, 30, 40):
+    for snr_db in (10, 15, 20, 25, 30, 35, 40):
         rho = 10 ** (snr_db / 10)
         sigma = math.sqrt(n_rx * k / rho)
         errs = []

@@ -204,7 +204,8 @@ class Beamformer:
         self._y = np.empty((grid.shape[0], self.n_samples), dtype=np.complex64)
 
     def combine(self, adc: np.ndarray) -> np.ndarray:
-        """Coherent combination of a frame's chirps: the mean over the chirps of the first TX.
+        """Coherent combination of a frame's chirps: the mean over the chirps of the first TX (all chirps
+        for a 1-TX config, whatever their number).
 
         Args:
             adc: complex [chirps, rx, samples] (``RadarFrame.adc``).
@@ -217,8 +218,15 @@ class Beamformer:
                 f"Beamformer.combine: frame shape {adc.shape} does not match the config's "
                 f"[chirps, {self.n_rx}, {self.n_samples}] ({self.cfg.source})"
             )
-        if adc.shape[0] == self.cfg.chirps_per_frame and not self._all_chirps:
+        if not self._all_chirps:
+            if adc.shape[0] != self.cfg.chirps_per_frame:
+                raise RadarEyeError(
+                    f"Beamformer.combine: {adc.shape[0]} chirps, the TDM config has {self.cfg.chirps_per_frame} "
+                    f"({self.cfg.source}); cannot tell which chirps are the first TX's"
+                )
             adc = adc[self._chirps]
+        if adc.shape[0] == 0:
+            raise RadarEyeError("Beamformer.combine: frame has no chirps")
         return adc.mean(axis=0, dtype=np.complex64)
 
     def power(self, r: np.ndarray) -> np.ndarray:
