@@ -172,6 +172,15 @@ def _cis(cycles: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cis_small(fk32: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """exp(j 2 pi fk coef) for phases of at most a few cycles (RX steps), in float32 throughout."""
+    x = fk32 * (coef.astype(np.float32) * np.float32(2.0 * np.pi))
+    out = np.empty(x.shape, dtype=np.complex64)
+    out.real = np.cos(x)
+    out.imag = np.sin(x)
+    return out
+
+
 class AdcSynthesis:
     """Echoes -> ADC frames for one waveform and one set of receiver settings (precomputed once).
 
@@ -212,6 +221,7 @@ class AdcSynthesis:
         self.tx_voltage = math.sqrt(10.0 ** ((tx_power_dbm - 30.0) / 10.0))
         self.noise_sigma_counts = self.counts_per_sqrt_w * math.sqrt(noise_power_w(cfg, noise_figure_db) / 2.0)
         self.fk_tk = self.freqs_hz * self.t_k_s
+        self._fk32 = self.freqs_hz.astype(np.float32)
         # leakage is a coupling, not a radiated path: no antenna pattern; computed once
         self._leakage_signal = (
             self._signal_of(self.leakage, np.asarray(self.leakage.amplitude)) if self.leakage is not None else None
@@ -238,7 +248,7 @@ class AdcSynthesis:
             cyc += ((2.0 / C_M_PER_S) * v)[:, None] * self.fk_tk
         base = _cis(cyc)
         base *= np.asarray(echoes.amplitude).astype(np.complex64)[:, None]  # [P, K]
-        step_m = _cis(fk * (-(self.rx_spacing_m / C_M_PER_S) * ux))  # [P, K]
+        step_m = _cis_small(self._fk32, (-(self.rx_spacing_m / C_M_PER_S) * ux))  # [P, K], < 1 cycle
         right = np.empty((n_rx,) + base.shape, dtype=np.complex64)  # [M, P, K]
         right[0] = base
         for m in range(1, n_rx):
@@ -250,7 +260,7 @@ class AdcSynthesis:
             right = right[:, moving]
         else:
             out = np.zeros(self.shape, dtype=np.complex64)
-        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[moving])[:, None])  # [Pm, K]
+        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[moving])[:, None])  # [Pm, K], any size
         left = np.empty((n_chirps, 1) + step_c.shape, dtype=np.complex64)  # [C, 1, Pm, K]
         left[0, 0] = 1.0
         for c in range(1, n_chirps):
