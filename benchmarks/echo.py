@@ -87,14 +87,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--paths", type=int, default=30)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cpu", type=int, help="pin the process to this CPU (default: the first one allowed)")
     args = ap.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        allowed = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {args.cpu if args.cpu is not None else allowed[0]})
 
     from radareye.config import default_config
     from sim.echo.adc import AdcSynthesis
     from sim.echo.analytic import AnalyticSynthesizer
 
     cfg = default_config()
-    print(f"waveform {cfg.frame_shape} [chirps, rx, samples]; one core; median of {args.repeats} repeats")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cpus = os.cpu_count() or 0
+    print(
+        f"waveform {cfg.frame_shape} [chirps, rx, samples]; one core; median of {args.repeats} repeats; "
+        f"load average {load:.1f} on {cpus} CPUs (other load slows both columns, wall the most)"
+    )
     print(f"{'what':<44} {'frames/s (cpu)':>15} {'frames/s (wall)':>16}")
 
     echoes = _synthetic_echoes(args.paths, args.paths // 3, args.seed)
