@@ -3,7 +3,8 @@
 Reads ``DIR/summary.json`` and ``DIR/trials/*.npz`` (written by :func:`benchmarks.runner.run_suite`) and
 writes PNG and PDF versions into ``DIR/figures/`` sized for a paper column (3.5 in wide, 8 pt text):
 
-- ``fig2_spectra``: AoA-ToF spectrum of a static (pre-pour) frame next to one during pouring (paper Fig. 2);
+- ``fig2_spectra``: AoA-ToF spectrum of a static frame (after the pour, else the first) next to one during
+  pouring, each in dB re. its own maximum (paper Fig. 2);
 - ``fig3_evolution``: range-time evolution of the spectrum (max over angle) during a pour with the peak
   tracker's and the physics tracker's tracks and the truth over it (paper Fig. 3);
 - ``fig5_static``: estimate vs truth for incremental (static) filling, every tracker (paper Fig. 5);
@@ -155,12 +156,12 @@ def _fig2(plt: Any, res: Path, summary: dict) -> list:
     rng_cm = d["grid_ranges_m"] * 100.0
     frames = d["spectrum_frames"]
     spectra = d["spectra"].astype(np.float64)
-    ref = spectra.max()
     fig, axes = plt.subplots(1, 2, figsize=(COLUMN_WIDTH_IN, 1.9), sharey=True, constrained_layout=True)
     im = None
     for ax, sp, fi, title in zip(axes, spectra, frames, ("static", "pouring"), strict=True):
+        ref = max(float(sp.max()), 1e-30)
         db = 20.0 * np.log10(np.maximum(sp, ref * 1e-4) / ref)
-        im = ax.pcolormesh(ang_deg, rng_cm, db.T, shading="nearest", cmap="viridis", vmin=-40, vmax=0)
+        im = ax.pcolormesh(ang_deg, rng_cm, db.T, shading="nearest", cmap="viridis", vmin=-30, vmax=0)
         truth_r = (float(d["radar_height_m"]) - d["truth_level_cm"][fi] / 100.0) * 100.0
         ax.axhline(truth_r, color="w", ls="--", lw=0.7)
         ax.set_title(f"{title}, t = {d['time_s'][fi]:.1f} s")
@@ -168,7 +169,7 @@ def _fig2(plt: Any, res: Path, summary: dict) -> list:
     axes[0].set_ylabel("one-way range [cm]")
     axes[0].invert_yaxis()
     cb = fig.colorbar(im, ax=axes, shrink=0.9, pad=0.02)
-    cb.set_label("power [dB]")
+    cb.set_label("power re. its max [dB]")
     fig.text(0.01, -0.04, f"{t['trial_id']} ({t['scenario']}); dashed: true surface range", fontsize=6)
     return [("fig2_spectra", fig)]
 
