@@ -185,3 +185,15 @@ def test_cp2105_and_ambiguity():
         resolve_cli_port("auto", ports)
     with pytest.raises(SourceError, match="no CLI"):
         resolve_cli_port("auto", [])
+
+
+def test_double_prompt_does_not_shift_replies():
+    cfg = parse_cfg(DEFAULT_CFG)
+    with Iwr6843CliEmulator(double_prompt=True) as emu, cp.CliPort(emu.port) as cli:
+        cli.sync()
+        replies = cli.configure(cfg)
+        assert [r.command for r in replies] == [ln.text() for ln in cp.config_lines(cfg) if ln.command != "sensorStart"]
+        assert all(r.ok for r in replies)
+        r = cli.send("bogusCmd")
+        assert r.status == cp.NOT_RECOGNIZED
+        assert cli.version().sdk_version == "03.05.00.04"

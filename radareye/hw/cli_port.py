@@ -247,8 +247,16 @@ class CliPort:
         if len(command) > MAX_LINE_CHARS or len(command.split()) > MAX_LINE_TOKENS:
             return CliReply(command, ERROR, (f"line longer than {MAX_LINE_CHARS} chars / {MAX_LINE_TOKENS} tokens",))
         self.flush_input()
-        self._write(command.encode("ascii", "replace") + b"\n")
-        raw = self.read_until_prompt(self.timeout_s if timeout_s is None else timeout_s)
+        echo = command.encode("ascii", "replace")
+        self._write(echo + b"\n")
+        timeout = self.timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout
+        raw = self.read_until_prompt(timeout)
+        # A stale prompt (the firmware sometimes prints two) may end the buffer before our echo arrived:
+        # keep reading until the echo is in and a prompt follows it.
+        while echo not in raw:
+            raw += self.read_until_prompt(max(deadline - time.monotonic(), 0.0))
+        raw = raw[raw.index(echo) :]
         text = raw[: -len(PROMPT)].decode("ascii", "replace")
         reply = classify(command, strip_echo(command, text))
         self.transcript.append((command, reply))

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from radareye.errors import SourceError
-from radareye.hw.dca1000 import AssembledFrame
+from radareye.hw.dca1000 import AssembledFrame, rcvbuf_hint
 from radareye.hw.live import Iwr6843Session
 
 FRAMES_CSV_HEADER = "frame,host_time_s,lost_bytes\n"
@@ -40,6 +40,8 @@ class RecordSummary:
     duration_s: float = 0.0
     stop_reason: str = ""
     notes: list[str] = field(default_factory=list)
+    rcvbuf_requested: int = 0
+    rcvbuf_granted: int = 0
 
     def lines(self) -> list[str]:
         out = [
@@ -48,6 +50,11 @@ class RecordSummary:
             f"packets {self.packets} received, {self.lost_packets} lost, {self.reordered_packets} reordered, "
             f"{self.late_packets} too late; {self.lost_bytes} bytes zero-filled in {self.frames_with_loss} frames",
         ]
+        if self.lost_packets and self.rcvbuf_granted < self.rcvbuf_requested:
+            out.append(
+                f"the UDP receive buffer was capped at {self.rcvbuf_granted} bytes (asked {self.rcvbuf_requested}): "
+                f"run `{rcvbuf_hint(self.rcvbuf_requested)}` and record again"
+            )
         if self.partial_tail_bytes:
             out.append(f"{self.partial_tail_bytes} bytes of an incomplete last frame kept at the end of capture.bin")
         return out
@@ -128,6 +135,8 @@ def record(
             summary.reordered_packets = st.reordered_packets
             summary.late_packets = st.late_packets
             summary.notes = list(session.notes)
+            summary.rcvbuf_requested = session.dca.rcvbuf_requested
+            summary.rcvbuf_granted = session.dca.rcvbuf_granted
     return summary
 
 

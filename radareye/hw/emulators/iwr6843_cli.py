@@ -102,6 +102,8 @@ class Iwr6843CliEmulator:
         on_sensor_start, on_sensor_stop: called when the sensor starts / stops.
         banner: print the boot banner at start.
         mute: answer nothing at all, not even an empty line (a board held in reset, wrong port).
+        double_prompt: print a second prompt after each reply, late (when the next input arrives), as some
+            firmware builds do; a host that stops at the first prompt then takes it for the next reply.
         data_stream: bytes written to a second pty, the data port (:attr:`data_port`), while the sensor
             runs (e.g. a recorded TLV stream), ``data_chunk_bytes`` every ``data_chunk_period_s``.
 
@@ -124,6 +126,7 @@ class Iwr6843CliEmulator:
         data_stream: bytes = b"",
         data_chunk_bytes: int = 768,
         data_chunk_period_s: float = 0.001,
+        double_prompt: bool = False,
     ) -> None:
         self.sdk_version = sdk_version
         self.platform = platform
@@ -136,6 +139,8 @@ class Iwr6843CliEmulator:
         self.on_sensor_stop = on_sensor_stop
         self.banner = banner
         self.mute = mute
+        self.double_prompt = double_prompt
+        self._extra_prompt = False
         self.data_stream = bytes(data_stream)
         self.data_chunk_bytes = int(data_chunk_bytes)
         self.data_chunk_period_s = float(data_chunk_period_s)
@@ -241,6 +246,9 @@ class Iwr6843CliEmulator:
                 continue  # no client has the slave open yet (EIO); keep waiting
             if self.mute:
                 continue
+            if self._extra_prompt:
+                self._extra_prompt = False
+                self._write("\n" + PROMPT)
             for b in data:
                 ch = b"\n" if b == 0x0D else bytes([b])
                 if ch == b"\n":
@@ -256,6 +264,7 @@ class Iwr6843CliEmulator:
 
     def _reply(self, *lines: str) -> None:
         self._write("".join(ln + EOL for ln in lines) + PROMPT)
+        self._extra_prompt = self.double_prompt  # sent late: just before the next echo
 
     # ---- commands ------------------------------------------------------------------------------------
     def _handle(self, text: str) -> None:
