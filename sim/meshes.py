@@ -341,6 +341,45 @@ def scene_parts(state: SceneState, layout: MeshLayout, source_material: str | No
     return parts
 
 
+def ray_crossings(
+    origins_m: np.ndarray, directions: np.ndarray, max_t_m: np.ndarray, part: MeshPart
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every crossing of rays with a part's triangles (Moller-Trumbore, all pairs at once).
+
+    Args:
+        origins_m: float64 [R, 3] ray origins [m]; directions: [R, 3] unit vectors; max_t_m: [R] length [m].
+        part: the mesh.
+
+    Returns:
+        ``(ray_index [H], cos_incidence [H])``: one entry per triangle crossed at ``0 < t < max_t`` (a ray
+        through a shared edge or vertex counts once per ray and part), ``|cos|`` of the angle to the face.
+    """
+    tri = part.vertices_m[part.faces]  # [F, 3, 3]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    d = np.asarray(directions, dtype=np.float64)
+    o = np.asarray(origins_m, dtype=np.float64)
+    pvec = np.cross(d[:, None, :], e2[None])  # [R, F, 3]
+    det = np.einsum("rfk,fk->rf", pvec, e1)
+    ok = np.abs(det) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    tvec = o[:, None, :] - tri[None, :, 0]
+    u = np.einsum("rfk,rfk->rf", tvec, pvec) * inv
+    qvec = np.cross(tvec, e1[None])
+    v = np.einsum("rk,rfk->rf", d, qvec) * inv
+    t = np.einsum("fk,rfk->rf", e2, qvec) * inv
+    eps = 1e-9
+    hit = ok & (u >= -eps) & (v >= -eps) & (u + v <= 1 + eps) & (t > 0) & (t < np.asarray(max_t_m)[:, None])
+    rays, faces = np.nonzero(hit)
+    if rays.size == 0:
+        return rays, np.zeros(0)
+    normal = np.cross(e1[faces], e2[faces])
+    cos = np.abs(np.einsum("hk,hk->h", d[rays], normal)) / np.linalg.norm(normal, axis=1)
+    # one crossing per distinct hit distance (a shared edge/vertex is found by several triangles)
+    key = np.round(t[rays, faces] * 1e7).astype(np.int64)
+    _, first = np.unique(np.stack([rays, key], axis=1), axis=0, return_index=True)
+    return rays[first], cos[first]
+
+
 def write_ply(part: MeshPart, path: str | Path) -> Path:
     """Write ``part`` as a binary PLY triangle mesh (vertices in metres, world frame); returns the path."""
     import trimesh

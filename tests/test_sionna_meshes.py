@@ -185,3 +185,27 @@ def test_no_source_liquid_surface_when_empty_or_upside_down() -> None:
     cup = Container("cup", Pose(np.zeros(3), rot_y(np.radians(120))), 0.04, 0.12, 0.002, "pp")
     assert source_liquid_local_mesh(cup, 1e-4, 16) is None
     assert source_liquid_local_mesh(make_state().source, 0.0, 16) is None
+
+
+def test_ray_crossings_of_a_box_and_a_fan_disc() -> None:
+    """A ray through a closed box crosses two faces (normal incidence: cos 1); a tilted ray gives the
+    cosine of its angle to the faces; the centre vertex shared by a disc's fan triangles counts once; a ray
+    that stops short or misses crosses nothing."""
+    from sim.meshes import MeshPart, box_local_mesh, ray_crossings
+
+    box = Box("b", Pose(np.array([0.0, 0.0, 0.1]), np.eye(3)), np.array([0.02, 0.02, 0.005]), "aluminium")
+    v, f = box_local_mesh(box)
+    part = MeshPart("b", "gripper", box.pose.to_world(v), f, "aluminium", 0.005)
+    down = np.array([[0.0, 0.0, -1.0]])
+    tilt = np.array([[np.sin(0.3), 0.0, -np.cos(0.3)]])
+    origins = np.array([[0.003, 0.004, 0.3], [-0.195 * np.tan(0.3), 0.0, 0.3], [0.003, 0.004, 0.3], [0.5, 0.0, 0.3]])
+    dirs = np.vstack([down, tilt, down, down])
+    rays, cos = ray_crossings(origins, dirs, np.array([1.0, 1.0, 0.19, 1.0]), part)
+    assert list(rays) == [0, 0, 1, 1]
+    np.testing.assert_allclose(cos, [1.0, 1.0, np.cos(0.3), np.cos(0.3)], atol=1e-12)
+    target = make_state().target
+    dv, df = liquid_local_mesh(target, Liquid(0.05, "water"), 16)
+    disc = MeshPart("liquid", "liquid", target.pose.to_world(dv), df, "water", 0.02)
+    centre = disc.vertices_m[0]  # the vertex all 16 fan triangles share; the surface is world-horizontal
+    rays, cos = ray_crossings(centre[None, :] + [0.0, 0.0, 0.2], down, np.array([1.0]), disc)
+    assert list(rays) == [0] and cos[0] == pytest.approx(1.0)

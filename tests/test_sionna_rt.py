@@ -317,3 +317,28 @@ def test_a_specular_point_on_shared_triangles_is_one_path(cfg, traced_metal_tabl
     assert np.sum(np.abs(raw_tau - e.delay_s[k]) < 1e-14) >= 1
     same = [i for i, lbl in enumerate(e.label) if lbl == "rt:liquid" and abs(e.delay_s[i] - e.delay_s[k]) < 1e-14]
     assert same == [k]
+
+
+def test_clutter_in_the_line_of_sight_shadows_the_analytic_surface(cfg) -> None:
+    """A PP cup's 2 mm bottom between the radar and the target's surface: the analytic surface echo is
+    multiplied by the slab's two-way transmission T^2 (sim.materials); an aluminium box there blocks it."""
+    _sionna_or_skip()
+    from sim.echo.analytic import AnalyticSynthesizer
+    from sim.echo.sionna_rt import SionnaSynthesizer
+
+    synth = SionnaSynthesizer(cfg, diffraction=False, edge_diffraction=False)
+    clear = make_state(target_x_m=0.0, radar_z_m=0.35, level_m=0.05)
+    cup = Container("cup", Pose(np.array([0.004, 0.003, 0.2]), np.eye(3)), 0.035, 0.05, 0.002, "pp")
+    shaded = dataclasses.replace(clear, source=cup)
+    box = Box("palm", Pose(np.array([0.0, 0.01, 0.22]), np.eye(3)), np.array([0.03, 0.03, 0.005]), "aluminium")
+    blocked = dataclasses.replace(clear, gripper=(box,))
+    reference = AnalyticSynthesizer(cfg).echoes(clear)
+    (ka,) = np.flatnonzero(reference.label == "surface")
+    _, trans = materials.slab_reflection_transmission("pp", 0.002, cfg.center_freq_hz)
+    for state, factor in ((clear, 1.0), (shaded, trans**2), (blocked, 0.0)):
+        e = synth.echoes(state)
+        (k,) = np.flatnonzero(e.label == "surface")
+        assert e.amplitude[k] == pytest.approx(
+            reference.amplitude[ka] * factor, rel=1e-3, abs=1e-6 * abs(reference.amplitude[ka])
+        )
+    assert 0.6 < abs(trans) ** 2 < 0.95  # the PP bottom costs 0.4-4.4 dB two-way

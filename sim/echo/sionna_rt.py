@@ -17,8 +17,11 @@ diffraction on, ``../shared/docs/physics.md``). So this synthesizer
   on the table, which GO cannot produce: a shadow boundary is no mesh edge) and ``stream`` (a mm-thin
   column is no ray-optics object), plus the ADC's leakage. A ray-traced path that touches the target
   container or the liquid without turning (reflecting/diffracting) on the source or the gripper is the
-  GO/UTD version of one of these terms and is dropped (also when it passes *through* a clutter wall:
-  the analytic surface term does not include that wall's transmission loss, a known simplification).
+  GO/UTD version of one of these terms and is dropped (also when it passes *through* a clutter wall).
+  Instead the analytic terms are **shadowed**: each is multiplied by the two-way slab transmission of the
+  clutter sheets its straight line of sight crosses (:meth:`SionnaSynthesizer.clutter_transmission`; PP
+  wall ~0.85 two-way, source water or the metal gripper ~0). Shadow edges are hard (no diffraction into the
+  shadow), a first-order model.
 
 The scene is built once from the first frame (meshes from :mod:`sim.meshes`, written as PLY and loaded as
 Sionna ``SceneObject`` s with radio materials from :mod:`sim.materials` at the band's centre frequency,
@@ -79,6 +82,7 @@ from typing import Any
 import numpy as np
 
 from radareye.config import RadarConfig
+from radareye.constants import C_M_PER_S
 from sim.echo.base import Echoes
 from sim.state import SceneState
 
@@ -185,6 +189,8 @@ class SionnaSynthesizer:
         analytic: include the analytic container/stream terms (``False``: ray-traced paths only, for
             validating the ray tracer).
         complete_reciprocal: add the missing reciprocal twin of multi-bounce paths (:func:`_complete_reciprocal`).
+        shadowing: multiply the analytic terms by the two-way transmission through the clutter in their
+            line of sight (:meth:`clutter_transmission`).
         **options: passed on to :class:`sim.echo.analytic.AnalyticSynthesizer` (its term options and the
             ADC options of :class:`sim.echo.adc.AdcSynthesis`; its ``double_bounce`` is forced off); with
             ``analytic=False`` to :class:`~sim.echo.adc.AdcSynthesis` only.
@@ -216,6 +222,7 @@ class SionnaSynthesizer:
         tx_offset_m: np.ndarray | None = None,
         analytic: bool = True,
         complete_reciprocal: bool = True,
+        shadowing: bool = True,
         **options: Any,
     ) -> None:
         from sim.meshes import MeshLayout
@@ -237,6 +244,7 @@ class SionnaSynthesizer:
         self.freq_hz = float(config.center_freq_hz)
         self.wavelength_m = float(config.wavelength_m)
         self.complete_reciprocal = bool(complete_reciprocal)
+        self.shadowing = bool(shadowing)
         self._analytic: Any = None
         if analytic:
             from sim.echo.analytic import AnalyticSynthesizer
@@ -424,8 +432,10 @@ class SionnaSynthesizer:
         theta_r, phi_r = paths.theta_r.numpy().reshape(-1), paths.phi_r.numpy().reshape(-1)
         theta_t, phi_t = paths.theta_t.numpy().reshape(-1), paths.phi_t.numpy().reshape(-1)
         doppler = paths.doppler.numpy().reshape(-1)
-        objects = np.asarray(paths.objects.numpy()).reshape(-1, tau.shape[0])  # [depth, P]
-        interactions = np.asarray(paths.interactions.numpy()).reshape(-1, tau.shape[0])
+        objects = np.asarray(paths.objects.numpy())
+        objects = objects.reshape(objects.shape[0], tau.shape[0])  # [depth, P]
+        interactions = np.asarray(paths.interactions.numpy())
+        interactions = interactions.reshape(interactions.shape[0], tau.shape[0])
         labels = []
         chains: list[tuple[int, ...]] = []
         keep = valid & (np.abs(amp) > 0)
@@ -486,15 +496,53 @@ class SionnaSynthesizer:
             return traced
         analytic = self._analytic.echoes(state, rng)
         mask = np.array([str(lbl) not in REPLACED_ANALYTIC_LABELS for lbl in analytic.label], dtype=bool)
+        amplitude = analytic.amplitude[mask]
+        if self.shadowing:
+            amplitude = amplitude * self.clutter_transmission(state, analytic.direction[mask], analytic.delay_s[mask])
         kept = Echoes(
             analytic.delay_s[mask],
-            analytic.amplitude[mask],
+            amplitude,
             analytic.direction[mask],
             analytic.velocity_m_per_s[mask],
             analytic.label[mask],
         )
         self.last_echoes = Echoes.concat([kept, traced])
         return self.last_echoes
+
+    def clutter_transmission(self, state: SceneState, direction: np.ndarray, delay_s: np.ndarray) -> np.ndarray:
+        """Two-way field transmission through the clutter between the radar and each analytic path's point.
+
+        For unit directions [P, 3] (radar frame) and round-trip delays [P] [s], the segment from the radar to
+        the reflection point (at ``c delay / 2``, stopped 1 mm short) is intersected with the source
+        container's, the source liquid's and the gripper's triangles (:func:`sim.meshes.ray_crossings`);
+        every crossing multiplies the path by ``T^2``, ``T`` the slab transmission of
+        :func:`sim.materials.slab_reflection_transmission` (TE, at the crossing's incidence angle): PP 2 mm
+        ~0.96 each way, water or metal ~0 (blocked). A closed box is crossed twice (its two faces). The
+        target container, its liquid and the table belong to the analytic terms themselves and are skipped.
+        Returns complex128 [P].
+        """
+        from sim.materials import slab_reflection_transmission
+        from sim.meshes import ray_crossings, scene_parts
+
+        u = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
+        factor = np.ones(u.shape[0], dtype=np.complex128)
+        if u.shape[0] == 0:
+            return factor
+        if self._layout is None:
+            from sim.meshes import MeshLayout
+
+            self._layout = MeshLayout.for_state(state, **dict(self._layout_options))
+        d = u @ np.asarray(state.radar.rotation, dtype=np.float64).T  # radar frame -> world
+        origin = np.repeat(np.asarray(state.radar.position_m, dtype=np.float64)[None, :], u.shape[0], axis=0)
+        max_t = np.asarray(delay_s, dtype=np.float64) * (C_M_PER_S / 2.0) - 1e-3
+        for part in scene_parts(state, self._layout, self._source_material):
+            if part.parked or part.role not in CLUTTER_ROLES:
+                continue
+            rays, cos = ray_crossings(origin, d, max_t, part)
+            for ray, c in zip(rays, cos, strict=True):
+                _, trans = slab_reflection_transmission(part.material, part.thickness_m, self.freq_hz, float(c))
+                factor[ray] *= complex(trans) ** 2
+        return factor
 
     def frame(self, state: SceneState, rng: np.random.Generator) -> np.ndarray:
         """The raw ADC frame of ``state``: complex64 [chirps, rx, samples] in ADC counts (fading and noise
