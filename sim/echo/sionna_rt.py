@@ -19,8 +19,8 @@ diffraction on, ``../shared/docs/physics.md``). So this synthesizer
   container or the liquid without turning (reflecting/diffracting) on the source or the gripper is the
   GO/UTD version of one of these terms and is dropped (also when it passes *through* a clutter wall).
   Instead the analytic terms are **shadowed**: each is multiplied by the two-way slab transmission of the
-  clutter sheets its straight line of sight crosses (:meth:`SionnaSynthesizer.clutter_transmission`; PP
-  wall ~0.85 two-way, source water or the metal gripper ~0). Shadow edges are hard (no diffraction into the
+  clutter sheets its straight line of sight crosses (:meth:`SionnaSynthesizer.clutter_transmission`; a PP
+  2 mm sheet 0.92 two-way, source water or the metal gripper ~0). Shadow edges are hard (no diffraction into the
   shadow), a first-order model.
 
 The scene is built once from the first frame (meshes from :mod:`sim.meshes`, written as PLY and loaded as
