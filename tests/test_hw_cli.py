@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from types import SimpleNamespace
 
@@ -16,6 +17,8 @@ from tests.conftest import REPO, fixture_path
 
 DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
 pytest.importorskip("serial")
+if not hasattr(os, "openpty"):
+    pytest.skip("the CLI emulator needs POSIX pseudo-terminals", allow_module_level=True)
 
 
 def _line_of(path, command: str) -> int:

@@ -292,3 +292,14 @@ def test_host_address_not_local_is_named():
 def test_emulator_refuses_non_loopback():
     with pytest.raises(ValueError, match="loopback"):
         Dca1000Emulator(b"", "192.168.33.180", 4096, "127.0.0.1", 4098)
+
+
+def test_implausible_byte_count_is_not_zero_filled():
+    fb = 4096
+    stream = (np.arange(fb * 3) % 249).astype(np.uint8).tobytes()
+    pkts = _packets(stream)
+    pkts.insert(3, (99, 1 << 46, b"\x01" * 100))  # a corrupt header: 64 TiB ahead
+    asm = d.StreamAssembler(fb, max_gap_bytes=1 << 20)
+    frames = _assemble(asm, pkts)
+    assert b"".join(f.data for f in frames) == stream
+    assert asm.stats.implausible_packets == 1

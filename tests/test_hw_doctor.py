@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 from types import SimpleNamespace
 
@@ -13,6 +14,8 @@ from radareye.hw.emulators import Dca1000Emulator, Iwr6843CliEmulator
 from tests.conftest import REPO
 
 pytest.importorskip("serial")
+if not hasattr(os, "openpty"):
+    pytest.skip("the CLI emulator needs POSIX pseudo-terminals", allow_module_level=True)
 
 DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
 HOST, BOARD = "127.0.0.1", "127.0.0.2"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import socket
 import warnings
 from pathlib import Path
@@ -21,6 +22,8 @@ from radareye.io.replay import PartialCaptureWarning, ReplaySource, encode_frame
 from tests.conftest import REPO
 
 pytest.importorskip("serial")
+if not hasattr(os, "openpty"):
+    pytest.skip("the CLI emulator needs POSIX pseudo-terminals", allow_module_level=True)
 
 DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
 HOST, BOARD = "127.0.0.1", "127.0.0.2"

@@ -102,6 +102,8 @@ DEFAULT_RCVBUF_BYTES = 16 * 1024 * 1024
 DEFAULT_COMMAND_TIMEOUT_S = 1.0
 #: Packets a late (reordered) packet may trail the newest one and still be put in place.
 DEFAULT_REORDER_PACKETS = 8
+#: Largest jump of the byte count accepted as lost data rather than a corrupt header [bytes] (1 s at 1 Gb/s).
+DEFAULT_MAX_GAP_BYTES = 125_000_000
 #: Sequence numbers remembered for duplicate detection.
 _RECENT_SEQUENCES = 4096
 
@@ -238,6 +240,7 @@ class StreamStats:
     lost_bytes: int = 0
     frames: int = 0
     frames_with_loss: int = 0
+    implausible_packets: int = 0
     max_sequence: int = 0
     distinct_packets: int = 0
     recent: set[int] = field(default_factory=set, repr=False)
@@ -252,18 +255,28 @@ class StreamAssembler:
         reorder_packets: a frame is finished once the newest packet lies this many packet sizes past its
             end; a packet arriving later than that for a finished frame is counted as late (its bytes stay
             zero-filled and flagged).
+        max_gap_bytes: a packet whose byte count jumps further than this past the newest byte received is
+            taken for a corrupt header (counted in ``stats.implausible_packets``, not used) instead of
+            zero-filling gigabytes.
 
     :meth:`feed` returns the frames finished by that packet, in order; :meth:`flush` finishes everything
     still open (frames without any received byte are reported whole-lost). The first frame index is
     ``start_byte // frame_bytes`` counting from 0 at ``start_byte``.
     """
 
-    def __init__(self, frame_bytes: int, start_byte: int = 0, reorder_packets: int = DEFAULT_REORDER_PACKETS) -> None:
+    def __init__(
+        self,
+        frame_bytes: int,
+        start_byte: int = 0,
+        reorder_packets: int = DEFAULT_REORDER_PACKETS,
+        max_gap_bytes: int = DEFAULT_MAX_GAP_BYTES,
+    ) -> None:
         if frame_bytes <= 0:
             raise ValueError(f"frame_bytes must be positive, got {frame_bytes}")
         self.frame_bytes = int(frame_bytes)
         self.start_byte = int(start_byte)
         self.reorder_packets = int(reorder_packets)
+        self.max_gap_bytes = int(max_gap_bytes)
         self.stats = StreamStats()
         self._next = 0  # next frame index to finish
         self._open: dict[int, tuple[bytearray, bytearray]] = {}  # index -> (data, received mask)
@@ -293,6 +306,9 @@ class StreamAssembler:
         st = self.stats
         now = time.time() if now_s is None else now_s
         st.packets += 1
+        if byte_count - self._high > self.max_gap_bytes:
+            st.implausible_packets += 1
+            return []
         if sequence in st.recent:
             st.duplicate_packets += 1
             return []
