@@ -165,3 +165,45 @@ def test_candidates_feed_the_physics_tracker_through_a_static_echo() -> None:
     assert len(errs) == 48
     assert np.median(errs) < 1e-3
     assert np.max(errs) < 5e-3
+
+
+def test_measured_tracker_runs_in_the_pipeline() -> None:
+    """MeasuredTracker (esprit -> physics) as the Pipeline's tracker: raw frames in, levels out, both
+    pipelines started from the pre-pour level; through a static echo of about equal strength it stays within
+    1 mm (median) of the truth, and beats the spectrum-only physics tracker (with its own sub-bin
+    refinement) on the same frames."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.dsp.types import MountGeometry
+    from radareye.frame import RadarFrame
+    from radareye.measure.driver import MeasuredTracker
+    from radareye.pipeline import Pipeline
+    from radareye.track.base import make_tracker
+
+    geo = MountGeometry(radar_height_m=0.34, container_radius_m=0.04, container_height_m=0.12)
+    grid = default_grid(CFG, geo)
+    rng = np.random.default_rng(9)
+    r_c, r0 = 0.300, 0.340
+    truth, frames = [], []
+    for i in range(60):
+        r_s = r0 - 8e-4 * max(i - 12, 0)
+        s = frame([(r_s, 1.0, 0.0), (r_c, 0.9j, 0.05)], 30, rng, i)
+        adc = np.repeat(s.r[None], CFG.chirps_per_frame, axis=0)  # identical chirps: r is their mean
+        frames.append(RadarFrame(index=i, time_s=0.02 * i, adc=adc))
+        truth.append(r_s)
+    opts = {"max_flow_ml_per_s": 400.0}
+    measured = MeasuredTracker(make_stage("esprit", CFG, grid, geo), make_tracker("physics", grid, geo, **opts))
+    pipes = {
+        "measured": Pipeline(CFG, geo, tracker=measured, grid=grid),
+        "spectrum": Pipeline(CFG, geo, tracker="physics", grid=grid, tracker_options=opts),
+    }
+    from radareye.estimate import LevelEstimate
+
+    start = LevelEstimate(level_cm=(geo.radar_height_m - r0) * 100.0, range_m=r0)  # the pre-pour level
+    errs = {}
+    for name, pipe in pipes.items():
+        pipe.reset(start)
+        est = [pipe.process(f) for f in frames]
+        errs[name] = np.array([abs(e.range_m - t) for e, t in zip(est[12:], truth[12:], strict=True)])
+    assert np.all(np.isfinite(errs["measured"]))
+    assert np.median(errs["measured"]) < 1e-3
+    assert np.median(errs["measured"]) < 0.5 * np.median(errs["spectrum"])

@@ -13,12 +13,14 @@ from radareye.measure.base import (
     surface_candidate,
     surface_range_m,
 )
+from radareye.measure.driver import MeasuredTracker
 
 __all__ = [
     "STAGES",
     "Candidate",
     "MeasureError",
     "MeasureStage",
+    "MeasuredTracker",
     "StaticModel",
     "candidates_to_arrays",
     "make_stage",
