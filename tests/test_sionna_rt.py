@@ -342,3 +342,25 @@ def test_clutter_in_the_line_of_sight_shadows_the_analytic_surface(cfg) -> None:
             reference.amplitude[ka] * factor, rel=1e-3, abs=1e-6 * abs(reference.amplitude[ka])
         )
     assert 0.6 < abs(trans) ** 2 < 0.95  # the PP bottom costs 0.4-4.4 dB two-way
+
+
+def test_adc_frame_is_the_analytic_frame_plus_the_traced_clutter(cfg) -> None:
+    """Static scene without source or gripper: the noise-free, unquantized ADC cube of the sionna
+    synthesizer is the analytic synthesizer's cube plus the cube of the ray-traced paths alone (the ADC is
+    linear): nothing lost, nothing counted twice."""
+    _sionna_or_skip()
+    from sim.echo.adc import AdcSynthesis
+    from sim.echo.analytic import AnalyticSynthesizer
+    from sim.echo.sionna_rt import SionnaSynthesizer
+
+    state = make_state(target_x_m=0.0, radar_z_m=0.35, level_m=0.03)
+    synth = SionnaSynthesizer(cfg, quantize=False)
+    analytic = AnalyticSynthesizer(cfg, quantize=False)
+    x_sionna = synth.adc(synth.echoes(state), None)
+    x_analytic = analytic.adc(analytic.echoes(state), None)
+    traced = synth.traced_echoes(state)
+    assert len(traced) > 0  # the table's edges
+    x_traced = AdcSynthesis(cfg, quantize=False, leakage=False)(traced, None)
+    scale = np.abs(x_analytic).max()
+    np.testing.assert_allclose(x_sionna, x_analytic + x_traced, atol=1e-5 * scale)
+    assert np.abs(x_traced).max() < 0.05 * scale  # distant table edges: > 26 dB below the container terms
