@@ -355,6 +355,7 @@ class SionnaSynthesizer:
         if state.source is not None:
             self._source_material = state.source.material  # a parked source keeps its last material
         parts = scene_parts(state, self._layout, self._source_material)
+        self._last_parts = (state, parts)
         params = self._scene.mi_scene_params
         dt = None
         if self._prev is not None and state.frame == self._prev[0] + 1 and state.time_s > self._prev[1]:
@@ -535,7 +536,13 @@ class SionnaSynthesizer:
         d = u @ np.asarray(state.radar.rotation, dtype=np.float64).T  # radar frame -> world
         origin = np.repeat(np.asarray(state.radar.position_m, dtype=np.float64)[None, :], u.shape[0], axis=0)
         max_t = np.asarray(delay_s, dtype=np.float64) * (C_M_PER_S / 2.0) - 1e-3
-        for part in scene_parts(state, self._layout, self._source_material):
+        last = getattr(self, "_last_parts", None)
+        parts = (
+            last[1]
+            if last is not None and last[0] is state
+            else scene_parts(state, self._layout, self._source_material)
+        )
+        for part in parts:
             if part.parked or part.role not in CLUTTER_ROLES:
                 continue
             rays, cos = ray_crossings(origin, d, max_t, part)
