@@ -268,6 +268,7 @@ class SionnaSynthesizer:
         self._layout: Any = None
         self.last_paths: Any = None
         self.last_echoes: Echoes | None = None
+        self._last_parts: tuple[SceneState, list[Any]] | None = None
         self._tmp = tempfile.TemporaryDirectory(prefix="radareye-sionna-")
 
     # ---------------------------------------------------------------------------------------------------
@@ -536,7 +537,7 @@ class SionnaSynthesizer:
         d = u @ np.asarray(state.radar.rotation, dtype=np.float64).T  # radar frame -> world
         origin = np.repeat(np.asarray(state.radar.position_m, dtype=np.float64)[None, :], u.shape[0], axis=0)
         max_t = np.asarray(delay_s, dtype=np.float64) * (C_M_PER_S / 2.0) - 1e-3
-        last = getattr(self, "_last_parts", None)
+        last = self._last_parts
         parts = (
             last[1]
             if last is not None and last[0] is state
