@@ -13,6 +13,8 @@ integrated SNR rho = |A_wanted|^2 * M * K / sigma^2 over the chirp-combined fram
 - ``single``: one echo, rho 10 .. 40 dB, 3 x ``--trials`` frames per SNR, against the frequency-only
   Cramer-Rao bound (all stages see the same frames, so their medians share the luck of the draw).
 - ``two-echo by SNR``: the two-echo scenario again at ``--snr-sweep`` SNRs (half the trials).
+- ``pipeline``: raw ADC frame -> level through ``radareye.pipeline.Pipeline``, spectrum-only ``physics``
+  vs ``MeasuredTracker(esprit, physics)``, timed interleaved (:func:`run_pipeline_latency`).
 
 Reported per stage: median and p95 absolute range error [mm] by separation, by relative strength and by
 SNR, the two-echo Cramer-Rao bounds (computed here from the Fisher information of the model with unknown
@@ -251,6 +253,64 @@ def format_table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def run_pipeline_latency(n_frames: int = 300, seed: int = 0) -> dict:
+    """Raw ADC frame -> level, everything included, two pipelines timed interleaved on the same frames:
+    ``Pipeline`` with the spectrum-only ``physics`` tracker, and with ``MeasuredTracker(esprit, physics)``;
+    a surface rising 0.8 mm per frame through a static echo of about equal strength (30 dB), started from
+    the pre-pour level. Returns median / p99 per-frame times [ms] and the median range error [mm]."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.dsp.types import MountGeometry
+    from radareye.estimate import LevelEstimate
+    from radareye.frame import RadarFrame
+    from radareye.measure import MeasuredTracker
+    from radareye.pipeline import Pipeline
+    from radareye.track.base import make_tracker
+
+    cfg = default_config()
+    geo = MountGeometry(radar_height_m=0.34, container_radius_m=0.04, container_height_m=0.12)
+    grid = default_grid(cfg, geo)
+    rng = np.random.default_rng(seed)
+    sigma = math.sqrt(cfg.num_rx * cfg.num_samples / 10**3)
+    r_c, r0 = 0.300, 0.340
+    frames, truth = [], []
+    for i in range(n_frames):
+        r_s = max(r0 - 8e-4 * max(i - 12, 0), 0.26)
+        r = synth_r(cfg, [Echo(r_s, 1.0), Echo(r_c, 0.9j, 0.05)], sigma, rng)
+        frames.append(RadarFrame(index=i, time_s=0.02 * i, adc=np.repeat(r[None], cfg.chirps_per_frame, axis=0)))
+        truth.append(r_s)
+    opts = {"max_flow_ml_per_s": 400.0}
+    pipes = {
+        "physics": Pipeline(cfg, geo, tracker="physics", grid=grid, tracker_options=opts),
+        "esprit+physics": Pipeline(
+            cfg,
+            geo,
+            tracker=MeasuredTracker(make_stage("esprit", cfg, grid, geo), make_tracker("physics", grid, geo, **opts)),
+            grid=grid,
+        ),
+    }
+    start = LevelEstimate(level_cm=(geo.radar_height_m - r0) * 100.0, range_m=r0)
+    times: dict[str, list[float]] = {n: [] for n in pipes}
+    errs: dict[str, list[float]] = {n: [] for n in pipes}
+    for p in pipes.values():
+        p.reset(start)
+    for f, r_true in zip(frames, truth, strict=True):
+        for name, p in pipes.items():
+            t0 = time.perf_counter()
+            est = p.process(f)
+            times[name].append(time.perf_counter() - t0)
+            if f.index >= 12:
+                errs[name].append(abs(est.range_m - r_true) if est.valid else math.inf)
+    return {
+        name: {
+            "pipeline_ms": float(np.median(times[name][12:]) * 1e3),
+            "pipeline_p99_ms": float(np.percentile(times[name][12:], 99) * 1e3),
+            "median_error_mm": float(np.median(errs[name]) * 1e3),
+            "max_error_mm": float(np.max(errs[name]) * 1e3),
+        }
+        for name in pipes
+    }
+
+
 def run_snr_sweep(snrs_db: list[float], trials: int, stages: list[str] | None, seed: int = 0) -> dict:
     """The two-echo scenario at several integrated SNRs: {snr: {stage: two_echo stats}}."""
     out = {}
@@ -297,6 +357,15 @@ def main(argv: list[str] | None = None) -> int:
         res["two_echo_by_snr"] = sweep
         print()
         print(format_sweep(sweep))
+    pipe = run_pipeline_latency(seed=a.seed)
+    res["pipeline"] = pipe
+    print()
+    print("raw ADC frame -> level (beamforming, measurement, tracker), surface through a static echo, 30 dB:")
+    for name, r in pipe.items():
+        print(
+            f"  {name:<16} {r['pipeline_ms']:.3f} ms median, {r['pipeline_p99_ms']:.3f} ms p99; "
+            f"range error median {r['median_error_mm']:.2f} mm, max {r['max_error_mm']:.2f} mm"
+        )
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(res, fh, indent=2)

@@ -198,6 +198,23 @@ def test_vanished_static_echo_leaves_no_ghost() -> None:
     assert any(abs(c.range_m - r_b) < 0.1 * BIN_M and abs(c.amplitude) > 0.8 for c in naive)
 
 
+def test_surface_on_top_of_a_static_echo() -> None:
+    """The surface at exactly the range of a learned static echo (the two add into one exponential): no
+    numerical failure, and the changed echo is reported as a non-clutter candidate at that range."""
+    rng = np.random.default_rng(12)
+    stage = make_stage("esprit", CFG, range_window_m=WINDOW)
+    sigma = sigma_for(30.0)
+    stage.learn_static([synth([(0.34, 1.0, 0.0), (0.30, 0.9j, 0.05)], sigma, rng) for _ in range(12)], 0.34)
+    errs = []
+    for _ in range(10):
+        s = synth([(0.30, 1.0, 0.0), (0.30, 0.9j, 0.05)], sigma, rng)
+        for prior in (0.30, 0.302, 0.31):
+            best = surface_candidate(stage.measure(s, prior), prior)
+            assert best is not None
+            errs.append(abs(best.range_m - 0.30))
+    assert np.median(errs) < 1.5e-3
+
+
 def test_bad_input_is_reported() -> None:
     stage = make_stage("esprit", CFG, range_window_m=WINDOW)
     with pytest.raises(MeasureError, match="shape"):

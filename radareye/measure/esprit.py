@@ -294,6 +294,9 @@ class EspritStage(MeasureStage):
         self._tab_v = np.ascontiguousarray(tv)
         self._tab_vd = np.ascontiguousarray(np.concatenate([tv, td], axis=2))  # [n, 4, 2 n_basis]
         self._pow = np.arange(4.0)
+        self._sin_per_step = -C_M_PER_S / (2.0 * math.pi * self.f0_hz * self.spacing_m)
+        self._ridge = 1e-12
+        self._eye = np.eye(2 * (self.max_order + self.static_max_order + 2))
         # [1, s, s^2, s^3] @ H = Hermite weights (h00, h10, h01, h11)
         self._hermite = np.array(
             [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [-3.0, -2.0, 3.0, -1.0], [2.0, 1.0, -2.0, 1.0]]
@@ -322,7 +325,7 @@ class EspritStage(MeasureStage):
             w.r.t. omega_p (same shape) when ``deriv``.
         """
         w = (omega[None, :] - self._m_c[:, None] * (self._kappa * sin_phi)[None, :]).ravel()  # [M*P]
-        t = np.clip((w - self._tab_w0) * (1.0 / self._tab_h), 0.0, self._tab_n - 1.000001)
+        t = ((w - self._tab_w0) * (1.0 / self._tab_h)).clip(0.0, self._tab_n - 1.000001)
         i = t.astype(np.int64)
         powers = (t - i)[:, None] ** self._pow  # [M*P, 4]: 1, s, s^2, s^3
         weights = (powers @ self._hermite)[:, None, :]  # [M*P, 1, 4] cubic Hermite weights
@@ -338,8 +341,8 @@ class EspritStage(MeasureStage):
         neighbouring antennas is -2 pi f_0 d sin(phi) / c."""
         if self.n_rx < 2:
             return np.zeros(amps.shape[0])
-        step = np.angle(np.sum(amps[:, 1:] * np.conj(amps[:, :-1]), axis=1))
-        return np.clip(-step * C_M_PER_S / (2.0 * math.pi * self.f0_hz * self.spacing_m), -1.0, 1.0)
+        step = np.angle((amps[:, 1:] * amps[:, :-1].conj()).sum(axis=1))
+        return (step * self._sin_per_step).clip(-1.0, 1.0)
 
     def _fit(
         self,
@@ -396,12 +399,19 @@ class EspritStage(MeasureStage):
                 a[:, :nb, q:] = v_free
                 dvt[:, :nb] = dv
             ah = a.conj().transpose(0, 2, 1)
-            sol = np.linalg.solve(ah @ a, ah @ rhs)  # [M, Q+P, 1+P]
+            gram = ah @ a
+            try:
+                sol = np.linalg.solve(gram, ah @ rhs)  # [M, Q+P, 1+P]
+            except np.linalg.LinAlgError:
+                # coincident columns (a free pole on a released static echo): a tiny ridge keeps it solvable
+                diag = np.trace(gram, axis1=1, axis2=2).real[:, None, None]
+                gram = gram + self._ridge * diag * self._eye[: q + p, : q + p]
+                sol = np.linalg.solve(gram, ah @ rhs)
             coef = sol[:, :, 0]
             res = b[:, :, 0] - (a @ coef[:, :, None])[:, :, 0]
             if final:
                 break
-            cost = float(np.sum(np.abs(res) ** 2))
+            cost = float((res.real**2 + res.imag**2).sum())
             if best is not None and cost > best[0]:
                 # the step overshot (poles a fraction of a bin apart): back off half-way from the best point
                 step = 0.5 * best[3]
@@ -415,8 +425,9 @@ class EspritStage(MeasureStage):
             pdv = dvt - a @ sol[:, :, 1:]
             c = coef[:, q:]  # [M, P]
             pdv_h = pdv.conj().transpose(0, 2, 1)
-            gram_j = np.real(np.sum((pdv_h @ pdv) * (c.conj()[:, :, None] * c[:, None, :]), axis=0))
-            grad = np.real(np.sum((pdv_h @ res[:, :, None])[:, :, 0] * c.conj(), axis=0))
+            cc = c.conj()
+            gram_j = ((pdv_h @ pdv) * (cc[:, :, None] * c[:, None, :])).sum(axis=0).real
+            grad = ((pdv_h @ res[:, :, None])[:, :, 0] * cc).sum(axis=0).real
             delta = _solve_pd(gram_j, grad)
             if not np.all(np.isfinite(delta)):
                 break
@@ -643,7 +654,9 @@ class EspritStage(MeasureStage):
         if near.any() or lost or misfit > dof + 4.0 * math.sqrt(2.0 * dof):
             raw = self._initial_poles(y, self.max_order)
             on_c = np.min(np.abs(raw[:, None] - om_c[None, :]), axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
-            om1 = self._seed(raw[~on_c], prior_range_m)
+            om1 = raw[~on_c]
+            if prior_range_m is None or np.min(np.abs(om_c - self.beta * float(prior_range_m))) >= gap:
+                om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
             rel1 = np.ones(n_q, dtype=bool)
             w1 = np.zeros(n_q)
             fit1 = self._prune(
