@@ -368,7 +368,7 @@ class PhysicsTracker(Tracker):
     def reset(self, initial: LevelEstimate | None = None) -> None:
         self._code1 = np.zeros((self.history, self._n_a, self._n_r), dtype=np.uint8)
         self._code2 = np.zeros((self.history, self._n_a, self._n_r), dtype=np.uint8)
-        self._win = np.zeros((self.history, 3), dtype=np.int64)  # (lo, hi, ha) of each stored slot
+        self._win: list[tuple[int, int, int]] = [(0, 0, 0)] * self.history  # (lo, hi, ha) of each stored slot
         self._updates: list[int] = []  # per update: DP slot, _INIT or _SKIP
         self._committed: list[int] = []  # flat cells of slots 0.._base-1
         self._base = 0  # first slot not committed
@@ -487,7 +487,8 @@ class PhysicsTracker(Tracker):
         self._slot += 1
         slot = self._slot
         k = slot % self.history
-        self._code1[k] = code1
+        if lo != hi:  # a slot without range moves needs no range arg-min (the backtrack knows dj = 0)
+            self._code1[k] = code1
         self._code2[k] = code2
         self._win[k] = (lo, hi, ha)
         self._e, self._prev = e, p
@@ -505,14 +506,15 @@ class PhysicsTracker(Tracker):
         out = [i * n_r + j]
         code1 = self._code1.reshape(h, -1)
         code2 = self._code2.reshape(h, -1)
-        win = self._win.tolist()
-        for s in range(self._slot, self._base, -1):  # _source inlined: this loop runs over the whole ring
+        win = self._win
+        for s in range(self._slot, self._base, -1):  # this loop runs over the whole ring: kept lean
             k = s % h
-            _, hi, ha = win[k]
+            lo, hi, ha = win[k]
             c = int(code2[k, i * n_r + j])
             i = min(max(i - ha + ((c & -c).bit_length() - 1 if c else 0), 0), n_a - 1)
-            c = int(code1[k, i * n_r + j])
-            j = min(max(j - hi + ((c & -c).bit_length() - 1 if c else 0), 0), n_r - 1)
+            if lo != hi:
+                c = int(code1[k, i * n_r + j])
+                j = min(max(j - hi + ((c & -c).bit_length() - 1 if c else 0), 0), n_r - 1)
             out.append(i * n_r + j)
         out.reverse()
         return out
