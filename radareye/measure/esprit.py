@@ -61,7 +61,10 @@ below ``drop_snr``) left out), and the data decide by penalized misfit (AIC). So
 static echo whose amplitude moved away from its prior (> ``release_sigma``) is reported as an ordinary
 "echo" candidate: it may be the surface itself.
 
-Free echoes with an integrated SNR below ``min_snr`` are pruned; a free pole is seeded at the prior when
+With a static model, consecutive frames start from the previous frame's free echoes instead of ESPRIT
+(``warm_frames``) while those still explain the frame (misfit within the learned noise, an echo near the
+prior); otherwise, and at least every ``warm_frames + 1`` frames, ESPRIT runs. Free echoes with an
+integrated SNR below ``min_snr`` are pruned; a free pole is seeded at the prior when
 ESPRIT found none within ``seed_bins`` (one frame's ESPRIT can merge two echoes a fraction of a bin apart).
 
 Cost per frame (typical H0 path): one [M, K] x [K, ~40] product, one Hankel covariance and a [14, 14]
@@ -180,6 +183,9 @@ class EspritStage(MeasureStage):
             reported with label "echo".
         exclude_bins: how near [bins] a learned echo must be to the given pre-pour surface range to be taken
             as the surface (and left out of the static model).
+        warm_frames: with a static model, up to this many consecutive frames start from the previous
+            frame's free echoes instead of ESPRIT, as long as they explain the frame (misfit within what the
+            learned noise allows, an echo near the prior); 0 runs ESPRIT on every frame. Stateful: ``reset``.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -203,6 +209,7 @@ class EspritStage(MeasureStage):
         seed_bins: float = 0.25,
         release_sigma: float = 5.0,
         exclude_bins: float = 0.5,
+        warm_frames: int = 8,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -222,6 +229,7 @@ class EspritStage(MeasureStage):
         self.seed_bins = float(seed_bins)
         self.release_sigma = float(release_sigma)
         self.exclude_bins = float(exclude_bins)
+        self.warm_frames = int(warm_frames)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -306,6 +314,8 @@ class EspritStage(MeasureStage):
         self._static_sin = np.zeros(0)
         self._static_dec = np.zeros((self.n_rx, 0, n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128)
+        self._prev_free = None
+        self._since_esprit = 0
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -532,6 +542,8 @@ class EspritStage(MeasureStage):
         self._static_sin = np.zeros(0)
         self._static_dec = np.zeros((self.n_rx, 0, self.n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, self.n_basis, 0), dtype=np.complex128)
+        self._prev_free: np.ndarray | None = None
+        self._since_esprit = 0
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -595,6 +607,11 @@ class EspritStage(MeasureStage):
         w = om[None, :] - self._m_c[:, None] * self._kappa * sin_phi[None, :]  # [M, Q]
         self._static_dec = np.exp(1j * w[:, :, None] * self._k) @ self._fdec  # [M, Q, n_dec]
         self._static_cols = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
+        # amplitude prior: width = the learned spread plus clutter_drift of the amplitude; weight = sigma / width
+        self._static_sig = np.sqrt(amp_std**2 + (self.clutter_drift * np.abs(amps).mean(axis=1)) ** 2)
+        self._static_w = math.sqrt(noise_var) / np.maximum(self._static_sig, 1e-30)
+        self._prev_free = None
+        self._since_esprit = 0
         return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
@@ -618,40 +635,53 @@ class EspritStage(MeasureStage):
             return self._candidates(om, sp, amps, om_std, nv, ["echo"] * om.shape[0])
 
         om_c = self._static_omega
-        # initial free poles: ESPRIT on the frame minus the mean clutter (used for the start only)
-        y0 = y - np.einsum("qm,mqn->mn", st.amplitudes, self._static_dec)
-        omega0 = self._initial_poles(y0, self.max_order)
         gap = self.merge_bins * self.bin_omega
-        omega0 = self._seed(omega0, prior_range_m)
-        sig_prior = np.sqrt(st.amplitude_std**2 + (self.clutter_drift * np.abs(st.amplitudes).mean(axis=1)) ** 2)
-        w_prior = math.sqrt(st.noise_var) / np.maximum(sig_prior, 1e-30)
+        sig_prior, w_prior = self._static_sig, self._static_w
         n_q = om_c.shape[0]
         # H0: every static echo as learned (amplitudes held by the prior), all free poles
         keep_c = np.ones(n_q, dtype=bool)
         released = np.zeros(n_q, dtype=bool)
         sin_c = self._static_sin
-        fit = self._prune(
-            self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None), yb, om_c, sin_c, st.amplitudes, w_prior
-        )
-        misfit = self._last_cost / st.noise_var
+        dof = yb.size
+        chi2_max = dof + 4.0 * math.sqrt(2.0 * dof)  # what white noise of the learned power can explain
+        warm = self.warm_frames > 0 and self._prev_free is not None and self._since_esprit < self.warm_frames
+        while True:
+            if warm:  # the previous frame's free echoes as the start
+                omega0 = self._seed(self._prev_free, prior_range_m)
+            else:  # ESPRIT on the frame minus the mean clutter (a start only: the fit sees the data)
+                y0 = y - np.einsum("qm,mqn->mn", st.amplitudes, self._static_dec)
+                omega0 = self._seed(self._initial_poles(y0, self.max_order), prior_range_m)
+            fit = self._prune(
+                self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None),
+                yb,
+                om_c,
+                sin_c,
+                st.amplitudes,
+                w_prior,
+            )
+            misfit = self._last_cost / st.noise_var
+            om_free0 = fit[0]
+            lost = prior_range_m is not None and (
+                om_free0.shape[0] == 0
+                or np.min(np.abs(om_free0 - self.beta * float(prior_range_m))) > self.seed_bins * self.bin_omega
+            )
+            if warm and (lost or misfit > chi2_max):
+                warm = False  # the previous echoes no longer explain the frame: start from ESPRIT
+                continue
+            break
+        self._since_esprit = self._since_esprit + 1 if warm else 0
         cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
         # H1: the static scene changed (the bottom covered by the liquid, the rim wetted, something moved):
         # the free poles come from ESPRIT on the raw frame, those on a static echo are that echo, every
         # static echo's amplitude is released and an echo that has vanished leaves the model. Tried when H0
         # looks wrong: a free pole sits on a static echo, the misfit is too large for noise, or no free echo
         # is near the prior. The data decide: penalized misfit + 2 per real parameter (AIC).
-        dof = yb.size
-        om_free0 = fit[0]
         near = (
             np.min(np.abs(omega0[:, None] - om_c[None, :]), axis=1) < gap
             if omega0.shape[0]
             else np.zeros(0, dtype=bool)
         )
-        lost = prior_range_m is not None and (
-            om_free0.shape[0] == 0
-            or np.min(np.abs(om_free0 - self.beta * float(prior_range_m))) > self.seed_bins * self.bin_omega
-        )
-        if near.any() or lost or misfit > dof + 4.0 * math.sqrt(2.0 * dof):
+        if near.any() or lost or misfit > chi2_max:
             raw = self._initial_poles(y, self.max_order)
             on_c = np.min(np.abs(raw[:, None] - om_c[None, :]), axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
             om1 = raw[~on_c]
@@ -673,6 +703,7 @@ class EspritStage(MeasureStage):
                 fit, keep_c, released = fit1, keep1, rel1
         om_k, sin_k, mean_k = om_c[keep_c], self._static_sin[keep_c], st.amplitudes[keep_c]
         om, sp, amps, amps_c, nv, om_std = fit
+        self._prev_free = om.copy()
         dev = np.sqrt(np.mean(np.abs(amps_c - mean_k) ** 2, axis=1)) / np.maximum(sig_prior[keep_c], 1e-30)
         changed = released[keep_c] | (dev > self.release_sigma)
         labels = ["echo"] * om.shape[0] + ["echo" if c else "clutter" for c in changed]
