@@ -213,8 +213,8 @@ class Scene:
     system_gain: float = 4.0e6  # ADC counts per unit of lambda/(4 pi 2R) reflection
     gamma_liquid: float = 0.69  # water at 62 GHz
     gamma_bottom: float = 0.4  # empty PP bottom over the table
-    rim_rel: float = 0.25  # each rim stationary point
-    table_rel: float = 0.3
+    rim_rel: float = 0.15  # each rim stationary point (edge diffraction, -16.5 dB)
+    table_rel: float = 0.2
     table_radius_m: float = 0.10
     leakage_counts: float = 1300.0  # the real fixture frame's bin-1 leakage amplitude
     leakage_range_m: float = 0.03

@@ -1,0 +1,237 @@
+"""Accuracy acceptance: ``radareye track`` (exact CLI contract, issue 4) on captures of the independent
+synthesizer ``tests/independent_synth.py``, scored against its own truth.
+
+Captures (default waveform ``radareye/data/iwr6843_level.cfg``, radar 0.30 m above the inner bottom of a
+4 cm radius, 10 cm deep container; surface, bottom, rim, table, TX->RX leakage at 3 cm of 1300 counts, as in
+the real fixture frame, noise 25 counts):
+
+- ``incremental``: static incremental filling 1 -> 4 -> 7 cm (30 static frames per level, 100-frame pours
+  between, stream points but no interferer); scored on static frames settled 10 frames after a pour.
+- ``pour-0db-14deg``: 15 static frames empty, a linear fill 0 -> 7 cm over 3.5 s (2 cm/s), 100 static
+  frames; during the pour a gripper/cup echo 0 dB relative to the surface at 14 deg whose range crosses the
+  surface's range at ~43 % of the pour.
+- ``pour-6db-25deg``: same, interferer +6 dB at 25 deg.
+- ``pour-6db-14deg``: same, interferer +6 dB at 14 deg (known failure, xfail).
+- ``leakage-4000``: static 3.5 cm with the leakage at 4000 counts (~+5.5 dB over the surface; known failure
+  under the exact contract, xfail).
+
+The bounds asserted are the measured numbers with margin (see the report for the exact values); the table of
+every registered tracker is printed by ``test_every_tracker_table`` (``pytest -s``).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests import independent_synth as synth
+
+REPO = Path(__file__).resolve().parents[1]
+CFG_TEXT = (REPO / "radareye" / "data" / "iwr6843_level.cfg").read_text()
+HEIGHT_M = 0.30
+
+
+def _pour() -> tuple[np.ndarray, np.ndarray]:
+    return synth.static_then_fill(15, 175, 100, 0.0, 7.0)
+
+
+CAPTURES = {
+    "incremental": (lambda: synth.incremental_fill([1.0, 4.0, 7.0], 30, 100), synth.Scene(interferer_db=None)),
+    "pour-0db-14deg": (_pour, synth.Scene(interferer_db=0.0)),
+    "pour-6db-25deg": (_pour, synth.Scene(interferer_db=6.0, interferer_angle_rad=math.radians(25.0))),
+    "pour-6db-14deg": (_pour, synth.Scene(interferer_db=6.0)),
+    "leakage-4000": (lambda: (np.full(30, 3.5), np.zeros(30, dtype=int)), synth.Scene(leakage_counts=4000.0)),
+}
+
+
+class _Runs:
+    """Captures written once and CLI runs cached per (capture, tracker, extra options)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.dirs: dict[str, Path] = {}
+        self.results: dict[tuple[str, str, tuple[str, ...]], tuple[np.ndarray, np.ndarray, np.ndarray, str]] = {}
+
+    def capture(self, name: str) -> Path:
+        if name not in self.dirs:
+            build, scene = CAPTURES[name]
+            level, pouring = build()
+            d = self.root / name
+            synth.write_capture(d, CFG_TEXT, level, pouring, scene, seed=sorted(CAPTURES).index(name) + 21)
+            self.dirs[name] = d
+        return self.dirs[name]
+
+    def _run(self, key: tuple[str, str, tuple[str, ...]]) -> None:
+        name, tracker, extra = key
+        d = self.dirs[name]
+        out = d / f"levels-{tracker}-{len(extra)}.csv"
+        r = synth.run_cli(
+            "track", "--source", "replay", "--adc", str(d / "capture.bin"), "--cfg", str(d / "capture.cfg"),
+            "--radar-height", f"{HEIGHT_M}", "--container-radius", "0.04", "--tracker", tracker,
+            "--output", str(out), "-q", *extra,
+        )  # fmt: skip
+        truth, pouring = synth.read_truth(d / "truth.csv")
+        if r.returncode != 0:
+            self.results[key] = (np.array([]), truth, pouring, r.stderr.strip())
+            return
+        header, frame, _, level = synth.parse_levels_csv(out.read_text())
+        assert header == ["frame", "time_s", "level_cm"]
+        np.testing.assert_array_equal(frame, np.arange(truth.size))
+        self.results[key] = (level, truth, pouring, "")
+
+    def get(self, keys: list[tuple[str, str, tuple[str, ...]]]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
+        for k in keys:
+            self.capture(k[0])
+        todo = [k for k in dict.fromkeys(keys) if k not in self.results]
+        with ThreadPoolExecutor(2) as ex:
+            list(ex.map(self._run, todo))
+        return [self.results[k] for k in keys]
+
+    def one(self, name: str, tracker: str = "physics", *extra: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        level, truth, pouring, err = self.get([(name, tracker, tuple(extra))])[0]
+        assert not err, err
+        return level, truth, pouring
+
+
+@pytest.fixture(scope="session")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> _Runs:
+    return _Runs(tmp_path_factory.mktemp("acceptance-accuracy"))
+
+
+def _stats(level: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str, float]:
+    return synth.error_stats(level, truth, mask)
+
+
+def _fmt(s: dict[str, float]) -> str:
+    return f"median {s['median']:.3f} p95 {s['p95']:.3f} max {s['max']:.3f} cm, {s['empty']} empty"
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Default tracker (physics)
+# ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_physics_static_incremental_filling(runs: _Runs) -> None:
+    level, truth, pouring = runs.one("incremental")
+    s_static = _stats(level, truth, synth.settled_static(pouring))
+    s_pour = _stats(level, truth, pouring == 1)
+    print(f"incremental physics: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
+    assert s_static["empty"] == 0 and s_pour["empty"] == 0
+    assert s_static["median"] < 0.3
+    assert s_static["p95"] < 0.8
+    assert s_pour["median"] < 0.5
+
+
+@pytest.mark.slow
+def test_physics_pour_with_0db_interferer_keeps_lock_where_peak_jumps(runs: _Runs) -> None:
+    (lv_phy, truth, pouring, e1), (lv_peak, _, _, e2) = runs.get(
+        [("pour-0db-14deg", "physics", ()), ("pour-0db-14deg", "peak", ())]
+    )
+    assert not e1 and not e2, e1 + e2
+    s_phy = _stats(lv_phy, truth, pouring == 1)
+    s_peak = _stats(lv_peak, truth, pouring == 1)
+    print(f"pour 0 dB @14 deg: physics {_fmt(s_phy)}; peak {_fmt(s_peak)}")
+    assert s_phy["median"] < 1.0
+    assert s_phy["p95"] < 3.5
+    assert s_peak["p95"] > 5.0  # the interferer really captures the argmax: the scene is a real test
+    after = _stats(lv_phy, truth, synth.settled_static(pouring, 20) & (np.arange(truth.size) > 100))
+    assert after["median"] < 0.3
+
+
+@pytest.mark.slow
+def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
+    level, truth, pouring = runs.one("pour-6db-25deg")
+    s = _stats(level, truth, pouring == 1)
+    print(f"pour 6 dB @25 deg: physics {_fmt(s)}")
+    assert s["median"] < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="physics tracker follows a +6 dB interferer at 14 deg as its range crosses the surface's, then "
+    "sticks to the table ring after the pour (median error ~4 cm while pouring, ~9 cm after); see report",
+)
+def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
+    level, truth, pouring = runs.one("pour-6db-14deg")
+    s = _stats(level, truth, pouring == 1)
+    print(f"pour 6 dB @14 deg: physics {_fmt(s)}")
+    assert s["median"] < 1.0
+
+
+@pytest.mark.slow
+def test_physics_reacquires_after_strong_interferer_leaves(runs: _Runs) -> None:
+    """After losing lock to the +6 dB interferer, the surface is found again once the interferer has gone:
+    within 1.5 s of the pour's end the error falls below 0.5 cm for good (measured: see the printout)."""
+    level, truth, pouring = runs.one("pour-6db-14deg")
+    end = int(np.flatnonzero(pouring)[-1]) + 1
+    bad = np.flatnonzero(~(np.abs(level - truth) < 0.5))
+    first_good = int(bad[-1]) + 1 if bad.size else 0
+    delay_s = max(first_good - end, 0) * 0.020
+    print(f"6 dB @14 deg: locked again {delay_s:.2f} s after the pour ended")
+    assert first_good < truth.size
+    assert delay_s < 1.5
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="exact contract (no --container-height): the default grid starts at 6 cm, inside the Hann main "
+    "lobe of a 3 cm TX->RX leakage; a leakage above ~1.3x the surface echo wins and the level reads "
+    "H - 6 cm (24 cm) on every frame; see report",
+)
+def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
+    level, truth, _ = runs.one("leakage-4000")
+    s = _stats(level, truth, np.ones(truth.size, dtype=bool))
+    print(f"leakage 4000 counts, exact contract: physics {_fmt(s)}")
+    assert s["median"] < 0.5
+
+
+def test_strong_leakage_with_container_height_is_fine(runs: _Runs) -> None:
+    """The same capture with --container-height (the range window then starts at the rim): the failure
+    above is the range window, not the leakage's sidelobes."""
+    level, truth, _ = runs.one("leakage-4000", "physics", "--container-height", "0.10")
+    s = _stats(level, truth, np.ones(truth.size, dtype=bool))
+    print(f"leakage 4000 counts, --container-height 0.10: physics {_fmt(s)}")
+    assert s["median"] < 0.5
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Every registered tracker: the table (printed) and the CSV contract
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _registered_trackers() -> list[str]:
+    from radareye.track.base import TRACKERS
+
+    return list(TRACKERS)
+
+
+@pytest.mark.slow
+def test_every_tracker_table(runs: _Runs) -> None:
+    trackers = _registered_trackers()
+    names = ["incremental", "pour-0db-14deg"]
+    keys = [(n, t, ()) for n in names for t in trackers]
+    results = runs.get(keys)
+    print()
+    print(f"{'capture':<16} {'tracker':<14} {'segment':<8} {'median':>8} {'p95':>8} {'max':>8} {'empty':>6}")
+    unavailable = []
+    for (name, tracker, _), (level, truth, pouring, err) in zip(keys, results, strict=True):
+        if err:
+            print(f"{name:<16} {tracker:<14} unavailable: {err.splitlines()[-1]}")
+            unavailable.append((tracker, err))
+            continue
+        for seg, mask in (("static", synth.settled_static(pouring)), ("pouring", pouring == 1)):
+            s = _stats(level, truth, mask)
+            print(
+                f"{name:<16} {tracker:<14} {seg:<8} {s['median']:8.3f} {s['p95']:8.3f} {s['max']:8.3f} {s['empty']:6d}"
+            )
+            assert s["empty"] == 0, (name, tracker)
+    # a tracker may only be unavailable for a missing trained model, with a one-line error
+    for _tracker, err in unavailable:
+        assert "Traceback" not in err and len(err.splitlines()) == 1, err
+        assert "model" in err, err
