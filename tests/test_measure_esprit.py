@@ -215,6 +215,22 @@ def test_surface_on_top_of_a_static_echo() -> None:
     assert np.median(errs) < 1.5e-3
 
 
+def test_warm_start_still_sees_a_new_echo_at_once() -> None:
+    """Frames after the first start from the previous frame's echoes; an echo that appears (the stream, the
+    source container) leaves a misfit the learned noise cannot explain, so ESPRIT runs on that very frame."""
+    rng = np.random.default_rng(13)
+    stage = make_stage("esprit", CFG, range_window_m=WINDOW)
+    assert stage.warm_frames > 0
+    sigma = sigma_for(30.0)
+    stage.learn_static([synth([(0.34, 1.0, 0.0), (0.25, 0.7, 0.0)], sigma, rng) for _ in range(12)], 0.34)
+    for i in range(12):
+        echoes = [(0.33, 1.0, 0.0), (0.25, 0.7, 0.0)] + ([(0.37, 1.5, 0.1)] if i >= 6 else [])
+        cands = stage.measure(synth(echoes, sigma, rng), 0.33)
+        found = [c for c in cands if abs(c.range_m - 0.37) < 2e-3 and c.label == "echo"]
+        assert bool(found) == (i >= 6)
+        assert abs(surface_candidate(cands, 0.33).range_m - 0.33) < 2e-3
+
+
 def test_bad_input_is_reported() -> None:
     stage = make_stage("esprit", CFG, range_window_m=WINDOW)
     with pytest.raises(MeasureError, match="shape"):
