@@ -109,10 +109,12 @@ class TrialResult:
 
 
 def run_trial(spec: TrialSpec) -> TrialResult:
-    """Run one trial; never raises for a problem of the trial itself (it comes back ``failed``)."""
+    """Run one trial (numpy's BLAS at one thread); never raises for a problem of the trial itself (it comes
+    back ``failed``)."""
     t0 = time.perf_counter()
     try:
-        data = _stream_trial(spec)
+        with _one_blas_thread():
+            data = _stream_trial(spec)
         rows = _metric_rows(spec, data)
         return TrialResult(spec, "ok", "", time.perf_counter() - t0, rows, data)
     except Exception as exc:  # a failed trial is recorded and the suite carries on
@@ -122,6 +124,18 @@ def run_trial(spec: TrialSpec) -> TrialResult:
             last = tb[-1]
             err += f" (at {Path(last.filename).name}:{last.lineno})"
         return TrialResult(spec, "failed", err, time.perf_counter() - t0, _failed_rows(spec, err), {})
+
+
+def _one_blas_thread() -> Any:
+    """numpy's BLAS pool at one thread for the trial (per-update latencies are single-core numbers whatever
+    the executor; see :mod:`radareye.dsp.threads`), a no-op where that module is missing."""
+    try:
+        from radareye.dsp.threads import blas_thread_limit
+    except ImportError:
+        import contextlib
+
+        return contextlib.nullcontext()
+    return blas_thread_limit(1)
 
 
 def _radar_config(scenario: Any) -> Any:
