@@ -155,3 +155,14 @@ def test_track_tracker_option_reaches_the_tracker(tmp_path: Path, capsys: pytest
     assert np.abs(ranges[:, None] - grid.ranges_m[None, :]).min(axis=1).max() > 1e-5
     assert main(["track", "--adc", str(cap), "-q", "--tracker-option", "no_such_option=1"]) == 2
     assert "no_such_option" in capsys.readouterr().err
+
+
+def test_track_with_a_measurement_stage(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cap = _write_capture(tmp_path / "cap", scene=True)
+    assert main(["track", "--adc", str(cap), "-q", "--measure", "zoom"]) == 0
+    body = _rows(capsys.readouterr().out)[1:]
+    assert [int(r[0]) for r in body] == list(range(N_FRAMES))
+    assert body[ZERO_FRAME][2] == "" and body[LOST_FRAME][2] == ""
+    assert float(body[25][2]) == pytest.approx(_true_level_cm(25), abs=0.2)
+    assert main(["track", "--adc", str(cap), "-q", "--measure", "nosuch"]) == 2
+    assert "nosuch" in capsys.readouterr().err

@@ -116,6 +116,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="static-clutter filter (radareye.dsp.clutter): adaptive (default; learns the rim, table and leakage, "
         "never the surface), none, first-frames",
     )
+    g.add_argument(
+        "--measure",
+        metavar="STAGE",
+        help="surface-measurement stage in front of the tracker (radareye.measure: peak, zoom, esprit, ...); "
+        "default none: the tracker works on the spectrum",
+    )
     g.add_argument("--window", default="hann", choices=["none", "hann"], help="beamformer sample window (hann)")
     o = p.add_argument_group("output")
     o.add_argument("--output", "-o", metavar="CSV", help="write the levels here (default stdout)")
@@ -175,6 +181,20 @@ def mount_geometry(args: argparse.Namespace, source: object) -> tuple[Any, str]:
     return geo, src
 
 
+def _measured_tracker(args: argparse.Namespace, cfg: Any, geometry: Any, options: dict[str, Any]) -> tuple[Any, Any]:
+    """``--measure STAGE``: the stage of :mod:`radareye.measure` in front of the chosen tracker."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.measure.base import STAGES, make_stage
+    from radareye.measure.driver import MeasuredTracker
+    from radareye.track.base import make_tracker
+
+    if args.measure not in STAGES:
+        raise RadarEyeError(f"--measure: unknown stage {args.measure!r}; known: {', '.join(STAGES)}")
+    grid = default_grid(cfg, geometry)
+    stage = make_stage(args.measure, cfg, grid, geometry)
+    return MeasuredTracker(stage, make_tracker(args.tracker, grid, geometry, **options)), grid
+
+
 def _fmt_level(level_cm: float) -> str:
     return f"{level_cm:.4f}" if math.isfinite(level_cm) else ""
 
@@ -189,19 +209,26 @@ def run_track(args: argparse.Namespace) -> int:
         geometry, geo_from = mount_geometry(args, source)
         options = dict(args.tracker_option)
         try:
+            tracker: Any = args.tracker
+            grid = None
+            if args.measure:
+                tracker, grid = _measured_tracker(args, source.config, geometry, options)
+                options = {}
             pipe = Pipeline(
                 source.config,
                 geometry,
-                tracker=args.tracker,
+                tracker=tracker,
                 clutter=args.clutter,
                 tracker_options=options,
                 window=args.window,
+                grid=grid,
             )
         except TypeError as exc:
             raise RadarEyeError(f"--tracker-option: {exc}") from None
         if not args.quiet:
             print(
-                f"radareye track: source {args.source}, tracker {args.tracker}, grid {pipe.grid.shape} "
+                f"radareye track: source {args.source}, tracker {args.tracker}"
+                f"{' after measurement stage ' + args.measure if args.measure else ''}, grid {pipe.grid.shape} "
                 f"[angle, range], radar height {geometry.radar_height_m:.4f} m ({geo_from})",
                 file=sys.stderr,
             )
