@@ -201,6 +201,83 @@ def test_strong_leakage_with_container_height_is_fine(runs: _Runs) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------
+# The 0 dB pour on other waveforms and mounts (default tracker, exact contract)
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _fixture_cfg(name: str) -> str:
+    from tests.conftest import fixture_path
+
+    return fixture_path(f"cfg/xwr_raw_ros/{name}").read_text()
+
+
+def _variant_cfg(name: str) -> str:
+    from tests import test_acceptance_cli as cli
+
+    return {
+        "default": lambda: CFG_TEXT,
+        "ods-range-3tx-128": lambda: _fixture_cfg("6843ods_range_v0.cfg"),
+        "aop-range-3tx-224": lambda: _fixture_cfg("6843aop_range_v0.cfg"),
+        "slope-100": cli._slope100_text,
+        "i-first-2tx-16loops": cli._i_first_2tx_text,
+    }[name]()
+
+
+#: name -> (cfg variant, scene, bound on the pouring median |error| [cm]); measured medians in the comments
+POUR_VARIANTS = {
+    "aop-range-3tx-224": ("aop-range-3tx-224", synth.Scene(interferer_db=0.0), 1.0),  # 0.44
+    "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 2.8),  # 1.62 (11 cm bin)
+    "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 1.5),  # 0.99 (5.9 cm bin)
+    "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 1.0),  # 0.40
+    "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 1.0),
+    "offset-2cm": ("default", synth.Scene(interferer_db=0.0, lateral_offset_m=0.02), 1.0),  # 0.55
+    "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 1.0),  # 0.42
+    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 1.0),  # xfail: 30.5
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(
+            n,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="radar 0.40 m above an empty container: the bottom echo (~1000 counts) is weaker than the "
+                "3 cm leakage (1300 counts, as in the real fixture) at the 6 cm edge of the default range "
+                "window; the tracker starts there (level 34.0 cm = H - 6 cm) and stays for the whole pour",
+            ),
+        )
+        if n == "height-0.40"
+        else n
+        for n in POUR_VARIANTS
+    ],
+)
+def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
+    cfg_name, scene, bound_cm = POUR_VARIANTS[name]
+    text = _variant_cfg(cfg_name)
+    period_s = synth.parse_waveform(text).period_s
+    n_fill = int(round(3.5 / period_s))
+    level, pouring = synth.static_then_fill(int(round(0.3 / period_s)), n_fill, int(round(2.0 / period_s)), 0.0, 7.0)
+    synth.write_capture(tmp_path, text, level, pouring, scene, seed=5)
+    r = synth.run_cli(
+        "track", "--source", "replay", "--adc", str(tmp_path / "capture.bin"), "--cfg", str(tmp_path / "capture.cfg"),
+        "--radar-height", f"{scene.radar_height_m}", "--container-radius", f"{scene.container_radius_m}",
+        "--output", str(tmp_path / "levels.csv"), "-q",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    header, frame, _, est = synth.parse_levels_csv((tmp_path / "levels.csv").read_text())
+    assert header == ["frame", "time_s", "level_cm"]
+    np.testing.assert_array_equal(frame, np.arange(level.size))
+    s_pour = _stats(est, level, pouring == 1)
+    s_static = _stats(est, level, synth.settled_static(pouring))
+    print(f"pour 0 dB on {name}: pouring {_fmt(s_pour)}; static {_fmt(s_static)}")
+    assert s_pour["empty"] == 0
+    assert s_pour["median"] < bound_cm
+
+
+# ---------------------------------------------------------------------------------------------------------
 # Every registered tracker: the table (printed) and the CSV contract
 # ---------------------------------------------------------------------------------------------------------
 
