@@ -77,6 +77,7 @@ gain) are dropped.
 
 from __future__ import annotations
 
+import cmath
 import math
 from functools import lru_cache
 
@@ -120,63 +121,96 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return n, v / np.maximum(n, 1e-12)[:, None]
 
 
-def _sinc(x: np.ndarray) -> np.ndarray:
+def _sinc(x: float) -> float:
     """sin(x) / x (unnormalised), 1 at 0."""
-    x = np.asarray(x, dtype=np.float64)
-    small = np.abs(x) < 1e-8
-    return np.where(small, 1.0, np.sin(x) / np.where(small, 1.0, x))
+    return 1.0 if abs(x) < 1e-8 else math.sin(x) / x
 
 
-def _fresnel_factor(nu1: np.ndarray, nu2: np.ndarray) -> np.ndarray:
+def _fresnel_factor(nu1: float, nu2: float) -> complex:
     """Normalised 1-D Fresnel-zone integral ``[C(nu) - j S(nu)]_{nu1}^{nu2} / (1 - j)`` (1 for an infinite
     interval): the share of the mirror field an interval of the plane contributes."""
-    s1, c1 = fresnel(nu1)
-    s2, c2 = fresnel(nu2)
-    return ((c2 - c1) - 1j * (s2 - s1)) / (1.0 - 1j)
+    s, c = fresnel(np.array((nu1, nu2)))
+    return complex(float(c[1] - c[0]), -float(s[1] - s[0])) / (1.0 - 1j)
 
 
-def _airy(x: np.ndarray) -> np.ndarray:
+def _fresnel_factors(nu: list[float]) -> list[complex]:
+    """:func:`_fresnel_factor` of consecutive pairs ``(nu[0], nu[1]), (nu[2], nu[3]), ...`` in one call."""
+    s, c = fresnel(np.array(nu))
+    s, c = s.tolist(), c.tolist()
+    return [complex(c[i + 1] - c[i], -(s[i + 1] - s[i])) / (1.0 - 1j) for i in range(0, len(nu), 2)]
+
+
+def _airy(x: float) -> float:
     """2 J1(x) / x, 1 at 0."""
-    x = np.asarray(x, dtype=np.float64)
-    safe = np.where(np.abs(x) < 1e-6, 1.0, x)
-    return np.where(np.abs(x) < 1e-6, 1.0, 2.0 * j1(safe) / safe)
+    return 1.0 if abs(x) < 1e-6 else 2.0 * float(j1(x)) / x
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of two 3-vectors (cheaper than np.cross for single vectors)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def _cross(a, b) -> tuple[float, float, float]:
+    """Cross product of two 3-vectors given as sequences of floats."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _sub(a, b) -> tuple[float, float, float]:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 class _Paths:
-    """Accumulates path chunks for one frame into preallocated buffers (world-frame arrival points)."""
+    """Accumulates the paths of one frame in Python lists (world-frame arrival points); the arrays are
+    built once, by :meth:`AnalyticSynthesizer._finish` or the ``length_m``/``amp``/``point``/``vel``
+    properties."""
 
-    def __init__(self, capacity: int = 256) -> None:
-        self.length_m = np.empty(capacity)  # round-trip path length [m]
-        self.amp = np.empty(capacity, dtype=np.complex128)
-        self.point = np.empty((capacity, 3))  # world point the path arrives from
-        self.vel = np.empty(capacity)
+    __slots__ = ("_len", "_amp", "_pt", "_vel", "label")
+
+    def __init__(self) -> None:
+        self._len: list[float] = []  # round-trip path length [m]
+        self._amp: list[complex] = []
+        self._pt: list = []  # world point the path arrives from, 3 floats
+        self._vel: list[float] = []
         self.label: list[str] = []
-        self.n = 0
+
+    @property
+    def n(self) -> int:
+        return len(self._len)
+
+    def add1(self, length_m: float, amp: complex, point, vel: float, label: str) -> None:
+        """One path (scalars; ``point`` three floats)."""
+        self._len.append(length_m)
+        self._amp.append(amp)
+        self._pt.append(point)
+        self._vel.append(vel)
+        self.label.append(label)
 
     def add(self, length_m, amp, point, vel, label: str) -> None:
-        length_m = np.atleast_1d(length_m)
+        """Paths from arrays (or scalars broadcast to them): lengths [k], amplitudes [k], points [k, 3]."""
+        length_m = np.atleast_1d(np.asarray(length_m, dtype=np.float64))
         k = length_m.shape[0]
         if k == 0:
             return
-        i, j = self.n, self.n + k
-        if j > self.length_m.shape[0]:
-            grow = max(j, 2 * self.length_m.shape[0])
-            for name in ("length_m", "amp", "point", "vel"):
-                old = getattr(self, name)
-                new = np.empty((grow,) + old.shape[1:], dtype=old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
-        self.length_m[i:j] = length_m
-        self.amp[i:j] = amp
-        self.point[i:j] = point
-        self.vel[i:j] = vel
+        self._len.extend(length_m.tolist())
+        self._amp.extend(np.broadcast_to(np.asarray(amp, dtype=np.complex128), (k,)).tolist())
+        self._pt.extend(np.broadcast_to(np.asarray(point, dtype=np.float64), (k, 3)).tolist())
+        self._vel.extend(np.broadcast_to(np.asarray(vel, dtype=np.float64), (k,)).tolist())
         self.label.extend([label] * k)
-        self.n = j
+
+    @property
+    def length_m(self) -> np.ndarray:
+        return np.array(self._len, dtype=np.float64)
+
+    @property
+    def amp(self) -> np.ndarray:
+        return np.array(self._amp, dtype=np.complex128)
+
+    @property
+    def point(self) -> np.ndarray:
+        return np.array(self._pt, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def vel(self) -> np.ndarray:
+        return np.array(self._vel, dtype=np.float64)
 
 
 class AnalyticSynthesizer:
@@ -198,6 +232,10 @@ class AnalyticSynthesizer:
     ``echoes(state, rng=None)`` returns the paths; the fading terms draw from ``rng`` (default: a generator
     seeded with ``state.frame``, so ``echoes`` alone is reproducible). ``frame(state, rng)`` returns the
     complex64 ADC cube [chirps, rx, samples] in counts, drawing fading and noise from ``rng``.
+
+    The per-frame geometry is scalar Python float math over the few bodies of the scene (cheaper than numpy
+    on 3-vectors); the box faces' layout, the materials' coefficients and the static paths' signal are
+    computed once per geometry.
     """
 
     name = "analytic"
@@ -235,10 +273,11 @@ class AnalyticSynthesizer:
         self._ring_phi = 2.0 * math.pi * np.arange(self.ring_points) / self.ring_points
         self._ring_cos = np.cos(self._ring_phi)
         self._ring_sin = np.sin(self._ring_phi)
+        self._ring_cs = list(zip(self._ring_cos.tolist(), self._ring_sin.tolist(), strict=True))
         self._radar_rot = np.eye(3)
         self._static_cache_key: tuple | None = None
         self._facet_key: tuple | None = None
-        self._facet_local: tuple = ()
+        self._facet_local: list = []
         self._static_cache_signal: np.ndarray | None = None
 
     # ---- building blocks -------------------------------------------------------------------------------
@@ -248,52 +287,66 @@ class AnalyticSynthesizer:
     def _disc_po(
         self,
         paths: _Paths,
-        r0: np.ndarray,
-        centre: np.ndarray,
-        normal: np.ndarray,
+        r0,
+        centre,
+        normal,
         radius_m: float,
         gamma: complex,
         rate_m_per_s: float,
         label: str,
-    ) -> tuple[float, np.ndarray] | None:
-        """Mirror + PO edge ring of a plane disc (see module docstring). Returns (h, foot point) or None."""
-        h = float(normal @ (r0 - centre))
+    ) -> tuple[float, tuple[float, float, float]] | None:
+        """Mirror + PO edge ring of a plane disc (see module docstring); 3-vectors as float sequences.
+        Returns (h, foot point) or None."""
+        nx, ny, nz = normal
+        h = nx * (r0[0] - centre[0]) + ny * (r0[1] - centre[1]) + nz * (r0[2] - centre[2])
         if h <= 1e-4:
             return None
-        foot = r0 - h * normal
-        dvec = foot - centre
-        dvec = dvec - (dvec @ normal) * normal
-        delta = float(np.sqrt(dvec @ dvec))
+        foot = (r0[0] - h * nx, r0[1] - h * ny, r0[2] - h * nz)
+        dx, dy, dz = foot[0] - centre[0], foot[1] - centre[1], foot[2] - centre[2]
+        dn = dx * nx + dy * ny + dz * nz
+        dx, dy, dz = dx - dn * nx, dy - dn * ny, dz - dn * nz
+        delta = math.sqrt(dx * dx + dy * dy + dz * dz)
         lam4pi = self.wavelength_m / _FOUR_PI
         if delta > 1e-9:
-            e1 = dvec / delta
+            e1 = (dx / delta, dy / delta, dz / delta)
         else:
-            a = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-            e1 = a - (a @ normal) * normal
-            e1 /= np.sqrt(e1 @ e1)
+            a = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+            an = a[0] * nx + a[1] * ny + a[2] * nz
+            e1 = (a[0] - an * nx, a[1] - an * ny, a[2] - an * nz)
+            en = math.sqrt(e1[0] * e1[0] + e1[1] * e1[1] + e1[2] * e1[2])
+            e1 = (e1[0] / en, e1[1] / en, e1[2] / en)
         e2 = _cross(normal, e1)
         if delta < radius_m:
-            paths.add(2.0 * h, self._mirror_amp(gamma, h), foot, rate_m_per_s, label)
-        cphi = self._ring_cos
-        sphi = self._ring_sin
-        disc = radius_m**2 - (delta * sphi) ** 2
-        ok = disc >= 0
-        root = np.sqrt(np.where(ok, disc, 0.0))
-        w = cphi[:, None] * e1 + sphi[:, None] * e2  # [N, 3]
+            paths.add1(2.0 * h, self._mirror_amp(gamma, h), foot, rate_m_per_s, label)
         n = self.ring_points
-        crossings = [(-1.0, -delta * cphi + root)]
-        if delta >= radius_m:  # foot outside the disc: the near boundary crossings count too
-            crossings.append((1.0, -delta * cphi - root))
-        for sign, rho in crossings:
-            use = ok & (rho > 0)
-            if not use.any():
-                continue
-            rho_u = rho[use]
-            rb2 = h * h + rho_u**2
-            rb = np.sqrt(rb2)
-            amp = sign * gamma * lam4pi * h / (2.0 * rb2) / n
-            pts = foot + rho_u[:, None] * w[use]
-            paths.add(2.0 * rb, amp, pts, rate_m_per_s * h / rb, label + "_edge")
+        r2 = radius_m * radius_m
+        hh = h * h
+        coef = gamma * lam4pi * h
+        edge = label + "_edge"
+        outside = delta >= radius_m  # foot outside the disc: the near boundary crossings count too
+        rings = ((-1.0, 1.0), (1.0, -1.0)) if outside else ((-1.0, 1.0),)
+        for sign, root_sign in rings:
+            c_sign = coef if sign > 0 else -coef
+            for cphi, sphi in self._ring_cs:
+                ds = delta * sphi
+                disc = r2 - ds * ds
+                if disc < 0:
+                    continue
+                rho = -delta * cphi + root_sign * math.sqrt(disc)
+                if not rho > 0:
+                    continue
+                rb2 = hh + rho * rho
+                rb = math.sqrt(rb2)
+                wx = cphi * e1[0] + sphi * e2[0]
+                wy = cphi * e1[1] + sphi * e2[1]
+                wz = cphi * e1[2] + sphi * e2[2]
+                paths.add1(
+                    2.0 * rb,
+                    c_sign / (2.0 * rb2) / n,
+                    (foot[0] + rho * wx, foot[1] + rho * wy, foot[2] + rho * wz),
+                    rate_m_per_s * h / rb,
+                    edge,
+                )
         return h, foot
 
     def _ring(
@@ -333,7 +386,7 @@ class AnalyticSynthesizer:
         weights = np.array([w * np.exp(-0.25j * math.pi), w * np.exp(0.25j * math.pi)])
         paths.add(lengths, amp * weights, pts, 0.0, label)
 
-    def _cylinder(self, paths: _Paths, r0: np.ndarray, c_mid, s_ax, r_out: float, length: float, g_wall) -> None:
+    def _cylinder(self, paths: _Paths, r0, c_mid, s_ax, r_out: float, length: float, g_wall) -> None:
         """The source cup's outer wall, near-field PO of a finite cylinder (scalar math).
 
         Geometric optics around the circumference (the convex mirror's divergence: the reflected wave seems
@@ -352,7 +405,7 @@ class AnalyticSynthesizer:
         h = pn - r_out
         d_conv = h * r_out / (r_out + 2.0 * h)
         scale = math.sqrt(2.0 * self.k / (math.pi * h))
-        f_ax = complex(_fresnel_factor(np.array((-0.5 * length - z_s) * scale), np.array((0.5 * length - z_s) * scale)))
+        f_ax = _fresnel_factor((-0.5 * length - z_s) * scale, (0.5 * length - z_s) * scale)
         z_c = min(max(z_s, -0.5 * length), 0.5 * length)
         # the wall point nearest the specular line's foot, relative to c_mid
         qx = z_c * ax + r_out * px / pn
@@ -360,72 +413,74 @@ class AnalyticSynthesizer:
         qz = z_c * az + r_out * pz / pn
         d_near = math.sqrt((dx - qx) ** 2 + (dy - qy) ** 2 + (dz - qz) ** 2)
         field = (1.0 / h) * math.sqrt(d_conv / (d_conv + h)) * math.sqrt(0.5) * f_ax
-        amp = g_wall * self.wavelength_m / _FOUR_PI * field * np.exp(2j * self.k * (d_near - h))
+        amp = g_wall * self.wavelength_m / _FOUR_PI * field * cmath.exp(2j * self.k * (d_near - h))
         if abs(amp) > self.min_amplitude:
-            point = np.array([c_mid[0] + qx, c_mid[1] + qy, c_mid[2] + qz])
-            paths.add(2.0 * d_near, amp, point, 0.0, "source_wall")
+            point = (float(c_mid[0] + qx), float(c_mid[1] + qy), float(c_mid[2] + qz))
+            paths.add1(2.0 * d_near, complex(amp), point, 0.0, "source_wall")
 
-    def _facet_arrays(self, state: SceneState):
-        """World-frame facets of this frame: the gripper boxes' six faces each, then the source's outer
-        bottom (a disc). Returns (centres, normals, t1, t2, len1, len2, gammas, shape) or None; the boxes'
-        local face layout is built once per gripper geometry."""
+    def _facets(self, state: SceneState) -> list[tuple]:
+        """World-frame facets of this frame: the gripper boxes' six faces each (label ``gripper``), then the
+        source's outer bottom (a disc, ``source_bottom``). Each is (centre, normal, t1, t2, len1, len2, gamma,
+        is_disc, label) with 3-vectors as float tuples; the boxes' local face layout is built once per gripper
+        geometry."""
         boxes = state.gripper
         src = state.source
-        nb = len(boxes)
-        n = 6 * nb + (1 if src is not None else 0)
-        if n == 0:
-            return None
-        key = (tuple((b.name, b.half_extents_m.tobytes(), b.material) for b in boxes), src is not None)
+        key = tuple((b.name, b.half_extents_m.tobytes(), b.material) for b in boxes)
         if key != self._facet_key:
             self._facet_key = key
-            loc_c = np.zeros((nb, 6, 3))
-            loc_n = np.zeros((nb, 6, 3))
-            loc_1 = np.zeros((nb, 6, 3))
-            loc_2 = np.zeros((nb, 6, 3))
-            len1 = np.zeros(n)
-            len2 = np.zeros(n)
-            gam = np.zeros(n, dtype=np.complex128)
-            for ib, b in enumerate(boxes):
-                e = np.asarray(b.half_extents_m, dtype=np.float64)
+            layout = []
+            for b in boxes:
+                e = [float(x) for x in b.half_extents_m]
+                g = _gamma_thick(b.material, self.freq_hz)
+                faces = []
                 for fi in range(6):
                     i, s = int(_FACE_I[fi]), float(_FACE_S[fi])
                     j, k = (i + 1) % 3, (i + 2) % 3
-                    loc_n[ib, fi, i] = s
-                    loc_c[ib, fi, i] = s * e[i]
-                    loc_1[ib, fi, j] = 1.0
-                    loc_2[ib, fi, k] = 1.0
-                    len1[6 * ib + fi] = 2 * e[j]
-                    len2[6 * ib + fi] = 2 * e[k]
-                    gam[6 * ib + fi] = _gamma_thick(b.material, self.freq_hz)
-            shape = np.zeros(n, dtype=int)
-            if src is not None:
-                shape[-1] = 1
-            self._facet_local = (np.stack([loc_c, loc_n, loc_1, loc_2], axis=1), len1, len2, gam, shape)
-        local, len1, len2, gam, shape = self._facet_local
-        out = np.empty((4, n, 3))
-        if nb:
-            rots = np.stack([b.pose.rotation for b in boxes])  # [B, 3, 3]
-            pos = np.stack([b.pose.position_m for b in boxes])  # [B, 3]
-            world = np.matmul(local, rots.transpose(0, 2, 1)[:, None])  # [B, 4, 6, 3]
-            world[:, 0] += pos[:, None, :]
-            out[:, : 6 * nb] = world.transpose(1, 0, 2, 3).reshape(4, 6 * nb, 3)
+                    faces.append((i, s, s * e[i], j, k, 2 * e[j], 2 * e[k], g))
+                layout.append(faces)
+            self._facet_local = layout
+        out = []
+        for b, faces in zip(boxes, self._facet_local, strict=True):
+            rt = b.pose.rotation.T.tolist()  # rows: the box's axes in world coordinates
+            px, py, pz = b.pose.position_m.tolist()
+            for i, s, off, j, k, l1, l2, g in faces:
+                ci = rt[i]
+                out.append(
+                    (
+                        (off * ci[0] + px, off * ci[1] + py, off * ci[2] + pz),
+                        (s * ci[0], s * ci[1], s * ci[2]),
+                        tuple(rt[j]),
+                        tuple(rt[k]),
+                        l1,
+                        l2,
+                        g,
+                        False,
+                        "gripper",
+                    )
+                )
         if src is not None:
-            s_rot = src.pose.rotation
-            s_ax = s_rot[:, 2]
-            r_out = src.inner_radius_m + src.wall_thickness_m
-            out[0, -1] = src.pose.position_m - src.wall_thickness_m * s_ax
-            out[1, -1] = -s_ax
-            out[2, -1] = s_rot[:, 0]
-            out[3, -1] = s_rot[:, 1]
-            len1 = len1.copy()
-            len2 = len2.copy()
-            gam = gam.copy()
-            len1[-1] = len2[-1] = 2 * r_out
-            gam[-1] = _slab(src.material, src.wall_thickness_m, self.freq_hz)[0]
-        return out[0], out[1], out[2], out[3], len1, len2, gam, shape
+            sr = src.pose.rotation.T.tolist()
+            ax = sr[2]
+            t = src.wall_thickness_m
+            spx, spy, spz = src.pose.position_m.tolist()
+            d = 2 * (src.inner_radius_m + t)
+            out.append(
+                (
+                    (spx - t * ax[0], spy - t * ax[1], spz - t * ax[2]),
+                    (-ax[0], -ax[1], -ax[2]),
+                    tuple(sr[0]),
+                    tuple(sr[1]),
+                    d,
+                    d,
+                    _slab(src.material, t, self.freq_hz)[0],
+                    True,
+                    "source_bottom",
+                )
+            )
+        return out
 
-    def _facets_mono(self, r0, centres, normals, t1, t2, len1, len2, gammas, shape):
-        """Monostatic PO of flat facets (rectangles; discs as the square of equal area near the radar).
+    def _facet_mono(self, r0, facet) -> tuple[float, complex, tuple] | None:
+        """Monostatic PO of one flat facet (a rectangle; a disc as the square of equal area near the radar).
 
         Near specular (the foot of the perpendicular from the radar within ``0.5 h`` of the facet centre):
         the Fresnel-approximation PO integral, exact to second order in the in-plane distance from the foot,
@@ -434,55 +489,55 @@ class AnalyticSynthesizer:
         the specular point leaving the facet as it turns is what makes the flash). The path is placed at
         the facet point nearest the foot, its centre-frequency phase kept. Otherwise (oblique): the far-field
         plate ``Gamma A cos / (4 pi R^2) sinc sinc`` (discs: ``2 J1(x)/x``) at the facet centre, capped by
-        the mirror limit. Returns (round-trip length [F], amplitude [F], arrival points [F, 3]).
+        the mirror limit. Returns (round-trip length, amplitude, arrival point), or None when the radar is
+        behind the facet.
         """
-        d = r0 - centres
-        h = np.einsum("ij,ij->i", normals, d)  # radar's height above each facet plane (> 0: in front)
-        vis = h > 1e-4
-        r, u = _unit(-d)
-        cos_t = np.clip(h / r, 0.0, 1.0)
-        is_disc = shape == 1
-        side_a = np.where(is_disc, math.sqrt(math.pi) * 0.5 * len1, len1)  # equal-area square for discs
-        side_b = np.where(is_disc, math.sqrt(math.pi) * 0.5 * len1, len2)
-        foot_rel = -d + h[:, None] * normals  # foot - centre, in the facet plane
-        xf = np.einsum("ij,ij->i", foot_rel, t1)
-        yf = np.einsum("ij,ij->i", foot_rel, t2)
-        hs = np.maximum(h, 1e-4)
-        near = vis & (np.hypot(xf, yf) < 0.5 * hs)
-        out_len = 2.0 * r
-        pts = centres.copy()
-        amp = np.zeros(len(h), dtype=np.complex128)
-        if near.any():
-            hn = hs[near]
-            scale = np.sqrt(2.0 * self.k / (math.pi * hn))
-            fa = _fresnel_factor((-0.5 * side_a[near] - xf[near]) * scale, (0.5 * side_a[near] - xf[near]) * scale)
-            fb = _fresnel_factor((-0.5 * side_b[near] - yf[near]) * scale, (0.5 * side_b[near] - yf[near]) * scale)
-            xc = np.clip(xf[near], -0.5 * side_a[near], 0.5 * side_a[near])
-            yc = np.clip(yf[near], -0.5 * side_b[near], 0.5 * side_b[near])
-            p_near = centres[near] + xc[:, None] * t1[near] + yc[:, None] * t2[near]
-            d_near = np.sqrt(np.einsum("ij,ij->i", p_near - r0, p_near - r0))
-            mirror = gammas[near] * self.wavelength_m / (_FOUR_PI * 2.0 * hn)
-            amp[near] = mirror * fa * fb * np.exp(2j * self.k * (d_near - hn))
-            out_len[near] = 2.0 * d_near
-            pts[near] = p_near
-        far = vis & ~near
-        if far.any():
-            area = np.where(is_disc, math.pi * (0.5 * len1) ** 2, len1 * len2)[far]
-            ua = np.einsum("ij,ij->i", u[far], t1[far])
-            ub = np.einsum("ij,ij->i", u[far], t2[far])
-            sin_t = np.sqrt(np.clip(1.0 - cos_t[far] ** 2, 0.0, 1.0))
-            pat = np.where(
-                is_disc[far],
-                _airy(self.k * len1[far] * sin_t),
-                _sinc(self.k * len1[far] * ua) * _sinc(self.k * len2[far] * ub),
+        c, nrm, t1, t2, len1, len2, gamma, is_disc, _ = facet
+        dx, dy, dz = r0[0] - c[0], r0[1] - c[1], r0[2] - c[2]
+        h = nrm[0] * dx + nrm[1] * dy + nrm[2] * dz  # radar's height above the facet plane (> 0: in front)
+        if not h > 1e-4:
+            return None
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
+        cos_t = min(max(h / r, 0.0), 1.0)
+        # foot - centre, in the facet plane (sign as in the original layout: -(d - h n))
+        fx, fy, fz = -dx + h * nrm[0], -dy + h * nrm[1], -dz + h * nrm[2]
+        xf = fx * t1[0] + fy * t1[1] + fz * t1[2]
+        yf = fx * t2[0] + fy * t2[1] + fz * t2[2]
+        if math.hypot(xf, yf) < 0.5 * h:
+            if is_disc:  # the square of equal area
+                side_a = side_b = math.sqrt(math.pi) * 0.5 * len1
+            else:
+                side_a, side_b = len1, len2
+            scale = math.sqrt(2.0 * self.k / (math.pi * h))
+            fa, fb = _fresnel_factors(
+                [
+                    (-0.5 * side_a - xf) * scale,
+                    (0.5 * side_a - xf) * scale,
+                    (-0.5 * side_b - yf) * scale,
+                    (0.5 * side_b - yf) * scale,
+                ]
             )
-            rr = r[far]
-            a_ff = gammas[far] * area * cos_t[far] * pat / (_FOUR_PI * rr * rr)
-            a_m = np.abs(gammas[far]) * self.wavelength_m / (_FOUR_PI * 2.0 * rr)
-            amp[far] = a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2)
-        return out_len, amp, pts
+            xc = min(max(xf, -0.5 * side_a), 0.5 * side_a)
+            yc = min(max(yf, -0.5 * side_b), 0.5 * side_b)
+            p = (c[0] + xc * t1[0] + yc * t2[0], c[1] + xc * t1[1] + yc * t2[1], c[2] + xc * t1[2] + yc * t2[2])
+            qx, qy, qz = p[0] - r0[0], p[1] - r0[1], p[2] - r0[2]
+            d_near = math.sqrt(qx * qx + qy * qy + qz * qz)
+            mirror = gamma * self.wavelength_m / (_FOUR_PI * 2.0 * h)
+            return 2.0 * d_near, mirror * fa * fb * cmath.exp(2j * self.k * (d_near - h)), p
+        if is_disc:
+            area = math.pi * (0.5 * len1) ** 2
+            sin_t = math.sqrt(min(max(1.0 - cos_t**2, 0.0), 1.0))
+            pat = _airy(self.k * len1 * sin_t)
+        else:
+            area = len1 * len2
+            ux, uy, uz = -dx / r, -dy / r, -dz / r
+            ua = ux * t1[0] + uy * t1[1] + uz * t1[2]
+            ub = ux * t2[0] + uy * t2[1] + uz * t2[2]
+            pat = _sinc(self.k * len1 * ua) * _sinc(self.k * len2 * ub)
+        a_ff = gamma * area * cos_t * pat / (_FOUR_PI * r * r)
+        a_m = abs(gamma) * self.wavelength_m / (_FOUR_PI * 2.0 * r)
+        return 2.0 * r, a_ff / math.sqrt(1.0 + (abs(a_ff) / max(a_m, 1e-30)) ** 2), c
 
-    # ---- the scene --------------------------------------------------------------------------------------
     def _static(self, paths: _Paths, state: SceneState) -> None:
         """Paths that depend only on the radar, target and table geometry: the rim and the table ring."""
         lam = self.wavelength_m
@@ -546,11 +601,10 @@ class AnalyticSynthesizer:
         self._radar_rot = state.radar.rotation
         lam = self.wavelength_m
         f = self.freq_hz
-        r0 = np.asarray(state.radar.position_m, dtype=np.float64)
+        r0 = tuple(np.asarray(state.radar.position_m, dtype=np.float64).tolist())
         tgt = state.target
-        t_rot = tgt.pose.rotation
-        axis = t_rot[:, 2]
-        base = tgt.pose.position_m
+        axis = tuple(tgt.pose.rotation[:, 2].tolist())
+        base = tuple(tgt.pose.position_m.tolist())
         a_in = tgt.inner_radius_m
         liq = state.liquid
         level = max(float(liq.level_m), 0.0)
@@ -559,188 +613,207 @@ class AnalyticSynthesizer:
         # first interface: liquid surface, or the bottom when empty
         r_bot, t_bot = _slab(tgt.material, tgt.wall_thickness_m, f)
         g_table = _gamma_thick("wood", f)
-        bottom_thickness = max(float(axis @ base) - state.table_z_m, 0.0)
-        g_bottom_total = r_bot + t_bot**2 * g_table * np.exp(-2j * self.k * bottom_thickness)
+        bottom_thickness = max(_dot(axis, base) - state.table_z_m, 0.0)
+        g_bottom_total = r_bot + t_bot**2 * g_table * cmath.exp(-2j * self.k * bottom_thickness)
         rho_s = 1.0
+        g_liq = 0j
         surf = None
         if has_liquid:
-            normal = np.asarray(liq.surface_normal, dtype=np.float64)
-            normal = normal / np.sqrt(normal @ normal)
+            nx, ny, nz = np.asarray(liq.surface_normal, dtype=np.float64).tolist()
+            nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+            normal = (nx / nn, ny / nn, nz / nn)
             g_liq = _gamma_thick(liq.material, f)
-            rho_s = float(mat.roughness_amplitude_factor(liq.roughness_rms_m, 1.0, lam))
-            centre = base + level * axis
-            surf = self._disc_po(
-                paths, r0, centre, normal, a_in, g_liq * rho_s, -float(liq.velocity_m_per_s), "surface"
-            )
+            x = math.pi * float(liq.roughness_rms_m) * 1.0 / lam
+            rho_s = math.exp(-8.0 * (x * x))  # sim.materials.roughness_amplitude_factor at normal incidence
+            centre = (base[0] + level * axis[0], base[1] + level * axis[1], base[2] + level * axis[2])
+            vel_s = -float(liq.velocity_m_per_s)
+            surf = self._disc_po(paths, r0, centre, normal, a_in, g_liq * rho_s, vel_s, "surface")
             if surf is not None:
                 h, foot = surf
                 # incoherent share of the rough surface
                 lost = (1.0 - rho_s**2) * self.diffuse_fraction
                 if lost > 1e-6 and self.diffuse_points:
-                    nd = self.diffuse_points
-                    rf = min(math.sqrt(lam * h / 2.0), a_in)
-                    ang = rng.uniform(0, 2 * math.pi, nd)
-                    rad = rf * np.sqrt(rng.uniform(0, 1, nd))
-                    e1 = _cross(normal, np.array([0.0, 1.0, 0.0]))
-                    e1 = e1 / max(np.sqrt(e1 @ e1), 1e-12)
-                    e2 = _cross(normal, e1)
-                    pts = foot + rad[:, None] * (np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
-                    pts = pts + rng.normal(0, liq.roughness_rms_m, nd)[:, None] * normal
-                    rd, _ = _unit(pts - r0)
-                    mean_pow = lost * abs(self._mirror_amp(g_liq, h)) ** 2 / nd
-                    fade = (rng.standard_normal(nd) + 1j * rng.standard_normal(nd)) * math.sqrt(mean_pow / 2.0)
-                    paths.add(2.0 * rd, fade, pts, -float(liq.velocity_m_per_s), "surface_diffuse")
+                    self._diffuse(paths, r0, h, foot, normal, a_in, g_liq, lost, liq, vel_s, rng)
                 # the bottom through the liquid
                 eps_l = _eps(liq.material, f)
-                n_l = np.sqrt(eps_l)
+                n_l = cmath.sqrt(eps_l)
                 n_l = complex(n_l.real, -abs(n_l.imag))
                 att = math.exp(-2.0 * self.k * abs(n_l.imag) * level)
                 if att > 1e-4:
-                    h_air = float(axis @ (r0 - base)) - level
+                    h_air = _dot(axis, _sub(r0, base)) - level
                     hb = h_air + n_l.real * level  # optical (delay) distance
                     hs = h_air + level / n_l.real  # paraxial spreading distance (apparent depth L / n')
-                    n_b = np.sqrt(_eps(tgt.material, f))
+                    n_b = cmath.sqrt(_eps(tgt.material, f))
                     g_lb = (n_l - n_b) / (n_l + n_b)  # liquid / bottom interface
                     amp = self._mirror_amp(g_lb * (1.0 - g_liq**2) * att, hs)
                     re2 = hs * hs + a_in * a_in
-                    edge = 1.0 - hs * hs / re2 * np.exp(-2j * self.k * (math.sqrt(re2) - hs))
-                    paths.add(2.0 * hb, amp * edge, base, 0.0, "bottom")
+                    edge = 1.0 - hs * hs / re2 * cmath.exp(-2j * self.k * (math.sqrt(re2) - hs))
+                    paths.add1(2.0 * hb, amp * edge, base, 0.0, "bottom")
         else:
             normal = axis
             surf = self._disc_po(paths, r0, base, axis, a_in, g_bottom_total, 0.0, "bottom")
 
         # facets: gripper box faces, source wall and bottom
-        facets = self._facet_arrays(state)
         src = state.source
-        cyl = None
+        if state.gripper or src is not None:
+            facets = self._facets(state)
+            for fc in facets:
+                mono = self._facet_mono(r0, fc)
+                if mono is not None and abs(mono[1]) > self.min_amplitude:
+                    paths.add1(mono[0], mono[1], mono[2], 0.0, fc[8])
+            if self.double_bounce and surf is not None:
+                g_s = g_liq if has_liquid else g_bottom_total
+                self._double(paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, facets)
         if src is not None:
             s_ax = src.pose.rotation[:, 2]
             g_wall, _ = _slab(src.material, src.wall_thickness_m, f)
             r_out = src.inner_radius_m + src.wall_thickness_m
-            cyl = (src.pose.position_m + 0.5 * src.inner_height_m * s_ax, s_ax, r_out, src.inner_height_m, g_wall)
-        if facets is not None:
-            centres, normals, t1, t2, len1, len2, gammas, shape = facets
-            lf, af, pf = self._facets_mono(r0, centres, normals, t1, t2, len1, len2, gammas, shape)
-            keep = np.abs(af) > self.min_amplitude
-            n_grip = 6 * len(state.gripper)
-            for lab, lo, hi in (("gripper", 0, n_grip), ("source_bottom", n_grip, len(af))):
-                sel = np.flatnonzero(keep[lo:hi]) + lo
-                if sel.size:
-                    paths.add(lf[sel], af[sel], pf[sel], 0.0, lab)
-            if self.double_bounce and surf is not None:
-                self._double(
-                    paths,
-                    r0,
-                    surf,
-                    normal,
-                    base,
-                    axis,
-                    a_in,
-                    g_liq if has_liquid else g_bottom_total,
-                    rho_s,
-                    centres,
-                    normals,
-                    t1,
-                    t2,
-                    len1,
-                    len2,
-                    gammas,
-                    shape,
-                )
-        if cyl is not None:
-            self._cylinder(paths, r0, *cyl)
+            c_mid = src.pose.position_m + 0.5 * src.inner_height_m * s_ax
+            self._cylinder(paths, r0, c_mid.tolist(), s_ax.tolist(), r_out, src.inner_height_m, g_wall)
 
         # stream
         sp_pts = np.asarray(state.stream.points_m, dtype=np.float64)
         if self.stream_points and sp_pts.shape[0] >= 2:
-            idx = self._stream_index(sp_pts.shape[0])
-            pts = sp_pts[idx]
-            radii = np.asarray(state.stream.radii_m, dtype=np.float64)[idx]
-            surface_z = float(base[2] + level)
-            above = pts[:, 2] > surface_z
-            if above.any():
-                pts, radii = pts[above], radii[above]
-                rs, us = _unit(pts - r0)
-                g_w = abs(_gamma_thick(liq.material, f))
-                mean = g_w * np.sqrt(math.pi) * radii * lam / (_FOUR_PI_15 * rs * rs)
-                fade = (rng.standard_normal(len(rs)) + 1j * rng.standard_normal(len(rs))) / math.sqrt(2.0)
-                v_fall = np.sqrt(2.0 * G_M_PER_S2 * np.maximum(sp_pts[0, 2] - pts[:, 2], 0.0))
-                paths.add(2.0 * rs, mean * fade, pts, -us[:, 2] * v_fall, "stream")
+            self._stream(paths, r0, sp_pts, state.stream.radii_m, float(base[2] + level), liq.material, rng)
+
+    def _diffuse(self, paths, r0, h, foot, normal, a_in, g_liq, lost, liq, vel_s, rng) -> None:
+        """``diffuse_points`` Rayleigh-fading scatterers in the first Fresnel zone about the foot point."""
+        lam = self.wavelength_m
+        nd = self.diffuse_points
+        rf = min(math.sqrt(lam * h / 2.0), a_in)
+        ang = rng.uniform(0, 2 * math.pi, nd).tolist()
+        rad = (rf * np.sqrt(rng.uniform(0, 1, nd))).tolist()
+        e1 = _cross(normal, (0.0, 1.0, 0.0))
+        en = max(math.sqrt(_dot(e1, e1)), 1e-12)
+        e1 = (e1[0] / en, e1[1] / en, e1[2] / en)
+        e2 = _cross(normal, e1)
+        dz = rng.normal(0, liq.roughness_rms_m, nd).tolist()
+        mean_pow = lost * abs(self._mirror_amp(g_liq, h)) ** 2 / nd
+        re = rng.standard_normal(nd).tolist()
+        im = rng.standard_normal(nd).tolist()
+        s = math.sqrt(mean_pow / 2.0)
+        for i in range(nd):
+            ca, sa = math.cos(ang[i]), math.sin(ang[i])
+            ri, zi = rad[i], dz[i]
+            p = (
+                foot[0] + ri * (ca * e1[0] + sa * e2[0]) + zi * normal[0],
+                foot[1] + ri * (ca * e1[1] + sa * e2[1]) + zi * normal[1],
+                foot[2] + ri * (ca * e1[2] + sa * e2[2]) + zi * normal[2],
+            )
+            qx, qy, qz = p[0] - r0[0], p[1] - r0[1], p[2] - r0[2]
+            rd = math.sqrt(qx * qx + qy * qy + qz * qz)
+            paths.add1(2.0 * rd, complex(re[i], im[i]) * s, p, vel_s, "surface_diffuse")
+
+    def _stream(self, paths, r0, sp_pts, radii_m, surface_z: float, liquid: str, rng) -> None:
+        """The falling column: ``stream_points`` Rayleigh-fading scatterers along it, above the surface."""
+        lam = self.wavelength_m
+        idx = self._stream_index(sp_pts.shape[0])
+        pts = sp_pts[idx].tolist()
+        radii = np.asarray(radii_m, dtype=np.float64)[idx].tolist()
+        above = [i for i, p in enumerate(pts) if p[2] > surface_z]
+        if not above:
+            return
+        g_w = abs(_gamma_thick(liquid, self.freq_hz))
+        re = rng.standard_normal(len(above)).tolist()
+        im = rng.standard_normal(len(above)).tolist()
+        top_z = float(sp_pts[0, 2])
+        s2 = math.sqrt(2.0)
+        for n, i in enumerate(above):
+            p = pts[i]
+            qx, qy, qz = p[0] - r0[0], p[1] - r0[1], p[2] - r0[2]
+            rs = math.sqrt(qx * qx + qy * qy + qz * qz)
+            mean = g_w * math.sqrt(math.pi) * radii[i] * lam / (_FOUR_PI_15 * rs * rs)
+            v_fall = math.sqrt(2.0 * G_M_PER_S2 * max(top_z - p[2], 0.0))
+            uz = qz / max(rs, 1e-12)
+            paths.add1(2.0 * rs, mean * (complex(re[n], im[n]) / s2), tuple(p), -uz * v_fall, "stream")
 
     @lru_cache(maxsize=32)  # noqa: B019 (a handful of stream lengths per synthesizer)
     def _stream_index(self, n: int) -> np.ndarray:
         return np.unique(np.linspace(0, n - 1, self.stream_points).round().astype(int))
 
-    def _double(
-        self, paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, centres, normals, t1, t2, len1, len2, gammas, shape
-    ) -> None:
+    def _double(self, paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, facets) -> None:
         """radar -> facet -> surface -> radar (and reverse): bistatic PO towards the radar's image."""
         h, foot = surf
-        img = r0 - 2.0 * h * normal
-        # the facet must face both the radar and its image below the surface
-        sel = np.flatnonzero(
-            (np.einsum("ij,ij->i", normals, r0 - centres) > 0) & (np.einsum("ij,ij->i", normals, img - centres) > 0)
-        )
-        if sel.size == 0:
+        img = (r0[0] - 2.0 * h * normal[0], r0[1] - 2.0 * h * normal[1], r0[2] - 2.0 * h * normal[2])
+        fa = _dot(_sub(foot, base), axis)
+        surface_centre = (base[0] + fa * axis[0], base[1] + fa * axis[1], base[2] + fa * axis[2])
+        a2 = a_in * a_in
+        k = self.k
+        found = []  # (length, amplitude, facet centre, bounce point)
+        for c, nrm, t1, t2, len1, len2, gamma, is_disc, _ in facets:
+            # the facet must face both the radar and its image below the surface
+            if not (_dot(nrm, _sub(r0, c)) > 0 and _dot(nrm, _sub(img, c)) > 0):
+                continue
+            hf = _dot(_sub(c, foot), normal)  # facet height above the surface
+            if not hf > 0:
+                continue
+            v1 = _sub(c, r0)
+            r1 = math.sqrt(_dot(v1, v1))
+            m1 = max(r1, 1e-12)
+            u1 = (v1[0] / m1, v1[1] / m1, v1[2] / m1)
+            v2 = _sub(img, c)
+            r2 = math.sqrt(_dot(v2, v2))
+            m2 = max(r2, 1e-12)
+            u2 = (v2[0] / m2, v2[1] / m2, v2[2] / m2)
+            # bounce point on the surface plane along facet -> image, inside the opening
+            s = hf / max(-_dot(u2, normal), 1e-9)
+            bounce = (c[0] + s * u2[0], c[1] + s * u2[1], c[2] + s * u2[2])
+            off = _sub(bounce, surface_centre)
+            oa = _dot(off, axis)
+            off = (off[0] - oa * axis[0], off[1] - oa * axis[1], off[2] - oa * axis[2])
+            if not _dot(off, off) < a2:
+                continue
+            q = _sub(u1, u2)
+            obliq = 0.5 * abs(_dot(nrm, _sub(u2, u1)))
+            if is_disc:
+                area = math.pi * (0.5 * len1) ** 2
+                qn = _dot(q, nrm)
+                qt = math.sqrt(max(_dot(q, q) - qn**2, 0.0))
+                pat = _airy(k * (0.5 * len1) * qt)
+            else:
+                area = len1 * len2
+                pat = _sinc(0.5 * k * len1 * _dot(q, t1)) * _sinc(0.5 * k * len2 * _dot(q, t2))
+            g = gamma * g_s * rho_s
+            a_ff = g * area * obliq * pat / (_FOUR_PI * r1 * r2)
+            a_m = abs(g) * self.wavelength_m / (_FOUR_PI * (r1 + r2))
+            amp = a_ff / math.sqrt(1.0 + (abs(a_ff) / max(a_m, 1e-30)) ** 2)
+            if abs(amp) > self.min_amplitude:
+                found.append((r1 + r2, amp, c, bounce))
+        if not found:
             return
-        centres, normals, t1, t2 = centres[sel], normals[sel], t1[sel], t2[sel]
-        len1, len2, gammas, shape = len1[sel], len2[sel], gammas[sel], shape[sel]
-        r1, u1 = _unit(centres - r0)
-        r2, u2 = _unit(img - centres)
-        ok = np.ones(sel.size, dtype=bool)
-        # bounce point on the surface plane along facet -> image
-        hf = (centres - foot) @ normal  # facet height above the surface
-        ok &= hf > 0
-        s = hf / np.maximum(-(u2 @ normal), 1e-9)
-        bounce = centres + s[:, None] * u2
-        surface_centre = base + (foot - base) @ axis * axis
-        off = bounce - surface_centre
-        off = off - (off @ axis)[:, None] * axis
-        ok &= np.einsum("ij,ij->i", off, off) < a_in * a_in
-        if not ok.any():
-            return
-        q = u1 - u2
-        area = np.where(shape == 0, len1 * len2, math.pi * (0.5 * len1) ** 2)
-        obliq = 0.5 * np.abs(np.einsum("ij,ij->i", normals, u2 - u1))
-        qt = np.sqrt(np.maximum(np.einsum("ij,ij->i", q, q) - np.einsum("ij,ij->i", q, normals) ** 2, 0.0))
-        pat = np.where(
-            shape == 0,
-            _sinc(0.5 * self.k * len1 * np.einsum("ij,ij->i", q, t1))
-            * _sinc(0.5 * self.k * len2 * np.einsum("ij,ij->i", q, t2)),
-            _airy(self.k * (0.5 * len1) * qt),
-        )
-        g = gammas * g_s * rho_s
-        a_ff = g * area * obliq * pat / (_FOUR_PI * r1 * r2)
-        a_m = np.abs(g) * self.wavelength_m / (_FOUR_PI * (r1 + r2))
-        amp = a_ff / np.sqrt(1.0 + (np.abs(a_ff) / np.maximum(a_m, 1e-30)) ** 2)
-        ok &= np.abs(amp) > self.min_amplitude
-        if not ok.any():
-            return
-        amp, r1, r2, c, b = amp[ok], r1[ok], r2[ok], centres[ok], bounce[ok]
-        corr_f = corr_b = np.ones(len(amp))
+        corr_f = corr_b = [1.0] * len(found)
         ant = self.adc.antenna
         if ant is not None:
             rot = self._radar_rot
-            gf = ant.power_gain(_unit(c - r0)[1] @ rot)
-            gb = ant.power_gain(_unit(b - r0)[1] @ rot)
-            corr_f = np.sqrt(gb / np.maximum(gf, 1e-30))  # arrives from the facet, left the radar to the surface
-            corr_b = np.sqrt(gf / np.maximum(gb, 1e-30))
-        paths.add(r1 + r2, amp * corr_f, c, 0.0, "double")
-        paths.add(r1 + r2, amp * corr_b, b, 0.0, "double")
+            pts = np.array([x[2] for x in found] + [x[3] for x in found])
+            g_all = ant.power_gain(_unit(pts - np.array(r0))[1] @ rot)
+            gf, gb = g_all[: len(found)], g_all[len(found) :]
+            corr_f = np.sqrt(gb / np.maximum(gf, 1e-30)).tolist()  # arrives from the facet, left to the surface
+            corr_b = np.sqrt(gf / np.maximum(gb, 1e-30)).tolist()
+        for (length, amp, c, _), cf in zip(found, corr_f, strict=True):
+            paths.add1(length, amp * cf, c, 0.0, "double")
+        for (length, amp, _, b), cb in zip(found, corr_b, strict=True):
+            paths.add1(length, amp * cb, b, 0.0, "double")
 
     def _finish(self, paths: _Paths, state: SceneState) -> Echoes:
         n = paths.n
         if n == 0:
             return Echoes.concat([])
-        amp = paths.amp[:n]
+        amp = np.array(paths._amp, dtype=np.complex128)
+        length = np.array(paths._len, dtype=np.float64)
+        point = np.array(paths._pt, dtype=np.float64)
+        vel = np.array(paths._vel, dtype=np.float64)
+        label = np.array(paths.label, dtype=object)
         keep = np.abs(amp) > self.min_amplitude
-        _, u = _unit(paths.point[:n][keep] - state.radar.position_m)
+        if not keep.all():
+            amp, length, point, vel, label = amp[keep], length[keep], point[keep], vel[keep], label[keep]
+        _, u = _unit(point - state.radar.position_m)
         return Echoes(
-            delay_s=paths.length_m[:n][keep] / C_M_PER_S,
-            amplitude=amp[keep],
+            delay_s=length / C_M_PER_S,
+            amplitude=amp,
             direction=u @ state.radar.rotation,
-            velocity_m_per_s=paths.vel[:n][keep],
-            label=np.array(paths.label, dtype=object)[keep],
+            velocity_m_per_s=vel,
+            label=label,
         )
 
     def frame(self, state: SceneState, rng: np.random.Generator) -> np.ndarray:
