@@ -337,6 +337,7 @@ class PhysicsTracker(Tracker):
             self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
         self._mask_cost = np.where(self.mask, 0.0, np.inf).astype(DP_DTYPE)
+        self._mask01 = self.mask.astype(np.float32)
         self.penalty_unit = penalty_unit
         self.range_resolution_m = float(range_resolution_m)
         self.angle_resolution_rad = float(angle_resolution_rad)
@@ -406,14 +407,11 @@ class PhysicsTracker(Tracker):
 
     # ---- updates --------------------------------------------------------------------------------------
     def _normalized(self, power: np.ndarray) -> np.ndarray | None:
-        # The maximum propagates NaN and inf: one reduction checks that the spectrum is usable.
-        peak = float(np.max(power))
+        # P = |a^H r| >= 0, so the maximum over the usable cells is the maximum of P * mask01; NaN and inf
+        # anywhere propagate into it (inf * 0 = NaN), so the same reduction checks that the spectrum is usable.
+        peak = float(np.multiply(power, self._mask01).max())
         if not (math.isfinite(peak) and peak > 0.0):
             return None
-        if self.opening_window:
-            peak = float(np.max(power, where=self.mask, initial=0.0))
-            if not peak > 0.0:
-                return None
         if self.normalize == "max":
             return np.multiply(power, DP_DTYPE(1.0 / peak), dtype=DP_DTYPE)
         return np.asarray(power, dtype=DP_DTYPE)
@@ -475,7 +473,7 @@ class PhysicsTracker(Tracker):
             dt = self.frame_period_s
         lo, hi, ha = neighbourhood(self.q, self._allowance.cells(dt), self.monotone, self.slosh_cells)
         m, code1, code2 = self._minplus.step(self._e - self._prev, lo, hi, ha)
-        e = m - p
+        e = np.subtract(m, p, out=m)
         e += self._mask_cost
         best = int(np.argmin(e))
         if not math.isfinite(e.flat[best]):  # every cell unreachable: restart free from here
