@@ -58,8 +58,9 @@ free echo is near the prior - a second hypothesis is fitted (H1: the static scen
 ESPRIT on the raw frame, every static amplitude released, a static echo that has vanished (integrated SNR
 below ``drop_snr``) left out), and the data decide by penalized misfit (AIC). So an echo that disappears
 (the bottom covered by the liquid) leaves no ghost, where subtracting the pre-pour background would. A
-static echo whose amplitude moved away from its prior (> ``release_sigma``) is reported as an ordinary
-"echo" candidate: it may be the surface itself.
+static echo that changed (released, or its amplitude away from its prior by > ``release_sigma``) is
+reported as an ordinary "echo" candidate only within ``seed_bins`` of the prior (the surface crossing it);
+elsewhere it stays "clutter", so that a tracker cannot lock onto a fixed range.
 
 With a static model, consecutive frames start from the previous frame's free echoes instead of ESPRIT
 (``warm_frames``) while those still explain the frame (misfit within the learned noise, an echo near the
@@ -706,6 +707,11 @@ class EspritStage(MeasureStage):
         self._prev_free = om.copy()
         dev = np.sqrt(np.mean(np.abs(amps_c - mean_k) ** 2, axis=1)) / np.maximum(sig_prior[keep_c], 1e-30)
         changed = released[keep_c] | (dev > self.release_sigma)
+        if prior_range_m is not None and math.isfinite(prior_range_m):
+            # a static echo is offered as a surface candidate only where the surface is expected (the
+            # surface crossing it); elsewhere a changed static echo (the table shadowed by the stream, the
+            # rim wetted) stays clutter, so that a tracker cannot lock onto a fixed range
+            changed &= np.abs(om_k - self.beta * float(prior_range_m)) < self.seed_bins * self.bin_omega
         labels = ["echo"] * om.shape[0] + ["echo" if c else "clutter" for c in changed]
         all_om = np.concatenate([om, om_k])
         all_sp = np.concatenate([sp, sin_k])
