@@ -155,7 +155,8 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="physics tracker follows a +6 dB interferer at 14 deg as its range crosses the surface's, then "
-    "sticks to the table ring after the pour (median error ~4 cm while pouring, ~9 cm after); see report",
+    "the table ring beyond the bottom (median error 3.4 cm, p95 8.9 cm while pouring; it locks again 0.4 s "
+    "after the pour); see report",
 )
 def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-14deg")
@@ -308,7 +309,20 @@ def test_every_tracker_table(runs: _Runs) -> None:
                 f"{name:<16} {tracker:<14} {seg:<8} {s['median']:8.3f} {s['p95']:8.3f} {s['max']:8.3f} {s['empty']:6d}"
             )
             assert s["empty"] == 0, (name, tracker)
-    # a tracker may only be unavailable for a missing trained model, with a one-line error
+    # a tracker may only be unavailable for its trained model (missing, or made for another grid), with a
+    # one-line error; then it is scored with --container-height, the set-up its model may have been made for
     for _tracker, err in unavailable:
         assert "Traceback" not in err and len(err.splitlines()) == 1, err
         assert "model" in err, err
+    for tracker in dict.fromkeys(t for t, _ in unavailable):
+        for name in names:
+            level, truth, pouring, err2 = runs.get([(name, tracker, ("--container-height", "0.10"))])[0]
+            if err2:
+                print(f"{name:<16} {tracker:<14} with --container-height 0.10 also unavailable: {err2}")
+                continue
+            for seg, mask in (("static", synth.settled_static(pouring)), ("pouring", pouring == 1)):
+                s = _stats(level, truth, mask)
+                print(
+                    f"{name:<16} {tracker + '+ch':<14} {seg:<8} {s['median']:8.3f} {s['p95']:8.3f} {s['max']:8.3f} "
+                    f"{s['empty']:6d}"
+                )

@@ -316,3 +316,41 @@ def test_simulate_then_track_without_radar_height(tmp_path: Path) -> None:
     err = np.abs(level - truth)
     print(f"simulate->track: median {np.nanmedian(err):.3f} cm")
     assert np.nanmedian(err) < 1.0
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Real device files through the CLI
+# ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "name,feature",
+    [("profile_advanced_subframe.cfg", "advanced frame"), ("profile_2d_bpm.cfg", "BPM")],
+)
+def test_track_unsupported_real_cfg_is_a_clear_error(name: str, feature: str, captures: dict[str, Path]) -> None:
+    cfg = fixture_path(f"cfg/ti_sdk_3_5_xwr68xx/{name}")
+    d = captures["default"]
+    r = synth.run_cli("track", "--adc", str(d / "capture.bin"), "--cfg", str(cfg), "--radar-height", "0.3")
+    assert r.returncode != 0
+    lines = [s for s in r.stderr.splitlines() if s.strip()]
+    assert len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert name in lines[0] and feature in lines[0], lines[0]
+
+
+def test_replay_stats_on_the_real_fixture_frame(tmp_path: Path) -> None:
+    """The real mmWave Studio frame (1 frame x 64 loops x 3 TX x 4 RX x 256 samples, I first, fixtures README)
+    with a cfg stating that layout: one whole frame, and per-RX power equal to a literal decode of the bytes."""
+    raw = fixture_path("raw_adc/iwr6843_dca1000_adc_data_Raw_0.bin")
+    text = fixture_path("cfg/ti_sdk_3_5_xwr68xx/profile_3d.cfg").read_text()
+    text = synth.replace_command(text, "frameCfg", "0 2 64 0 100 1 0")
+    text = synth.replace_command(text, "adcbufCfg", "-1 0 0 1 1")
+    cfg = tmp_path / "capture.cfg"
+    cfg.write_text(text)
+    r = synth.run_cli("replay-stats", "--adc", str(raw), "--cfg", str(cfg), "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["frames"] == 1 and out["partial_tail_bytes"] == 0 and out["iq_order"] == "IQ"
+    v = np.frombuffer(raw.read_bytes(), dtype="<i2").astype(np.float64).reshape(192, 4, 128, 4)
+    power = np.mean(v[..., 0] ** 2 + v[..., 1] ** 2 + v[..., 2] ** 2 + v[..., 3] ** 2, axis=(0, 2)) / 2.0
+    got = [out["rx_power_db"][f"RX{m}"] for m in range(4)]
+    np.testing.assert_allclose(got, 10 * np.log10(power), atol=0.01)
