@@ -34,8 +34,8 @@ numpy on preallocated strided views. Each update is O(n_angle * n_range * Q), in
 (two bytes per cell and slot, see :class:`_MinPlus`) are kept in a ring of ``history`` slots and
 :meth:`PhysicsTracker.path` backtracks through them. When the ring is full its oldest three quarters are
 committed from the then-best path (the standard truncated traceback; survivor paths merge within a few frames,
-far inside the 1024 slots that stay live), so memory stays bounded on endless live streams. E is shifted by its minimum
-every update (arg-mins unchanged) so it never grows.
+far inside the 1024 slots that stay live), so memory stays bounded on endless live streams. E is shifted by
+its minimum every update (arg-mins unchanged) so it never grows.
 
 Start
 -----
@@ -58,6 +58,14 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
 - ``opening_window`` (default on): the surface echo comes from inside the container's opening: cells whose
   direction at their range falls outside it (:func:`radareye.track.base.opening_mask`) are unreachable.
 - ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
+
+What each adds (``python -m benchmarks.track_synthetic``, seed 0; |error| max over 140 frames): in a 0.3 s
+burst of a 3x stronger echo 11 cm above the surface the rate bound is what keeps lock (0.20 cm with it,
+11.0 cm without, as for peak); in a 30 cm/s crossing of a 2.5x echo it halves the frames off by > 1 cm
+(17 vs 21; peak 33) and the remaining ones are frames where the two echoes are within a range bin or two,
+which no spectral tracker separates; the refinement takes the clean static median from 0.07 cm (grid) to
+0.003 cm (parabolic) or 0.001 cm (``ml``); monotone filling helps slow crossings (38 vs 59 frames > 1 cm);
+the opening window changes nothing on the default grid, whose angles already span only the opening.
 
 Candidates
 ----------
