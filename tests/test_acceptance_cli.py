@@ -205,8 +205,9 @@ def test_track_static_level_on_variant(name: str, captures: dict[str, Path]) -> 
     d = captures[name]
     scene = VARIANTS[name][1]
     wf = synth.parse_waveform((d / "capture.cfg").read_text())
-    _, frame, _, level = _track(d, scene.radar_height_m, "--container-radius", f"{scene.container_radius_m}")
-    assert frame.size == VARIANTS[name][2]
+    _, frame, time_s, level = _track(d, scene.radar_height_m, "--container-radius", f"{scene.container_radius_m}")
+    np.testing.assert_array_equal(frame, np.arange(VARIANTS[name][2]))
+    np.testing.assert_allclose(time_s, frame * wf.period_s, atol=2e-6)
     err = np.abs(level - STATIC_LEVEL_CM)
     print(f"{name}: median {np.nanmedian(err):.3f} cm p95 {np.nanpercentile(err, 95):.3f} cm")
     assert np.isfinite(level).all()
@@ -240,6 +241,25 @@ def test_partial_last_frame_is_reported_and_whole_frames_kept(tmp_path: Path) ->
     np.testing.assert_array_equal(frame, np.arange(n))
     assert str(tail) in r2.stderr  # the left-over bytes are reported by track too
     assert np.isfinite(level).all()
+
+
+def test_dead_and_lost_frames_give_empty_levels_in_place(tmp_path: Path) -> None:
+    """A zero-filled frame in the .bin (frame 9) and a frame flagged in frames.csv as having lost bytes
+    (frame 17, the ``radareye record`` layout) give empty levels in their own rows; nothing is shifted."""
+    n = 30
+    wf = synth.parse_waveform(_default_cfg_text())
+    lv = np.full(n, STATIC_LEVEL_CM)
+    synth.write_capture(tmp_path, _default_cfg_text(), lv, np.zeros(n, dtype=int), synth.Scene(), 6)
+    with open(tmp_path / "capture.bin", "r+b") as fh:
+        fh.seek(9 * wf.frame_bytes)
+        fh.write(bytes(wf.frame_bytes))
+    rows = ["frame,host_time_s,lost_bytes"] + [f"{k},{100.0 + 0.02 * k:.6f},{1456 if k == 17 else 0}" for k in range(n)]
+    (tmp_path / "frames.csv").write_text("\n".join(rows) + "\n")
+    _, frame, _, level = _track(tmp_path, 0.30)
+    np.testing.assert_array_equal(frame, np.arange(n))
+    empty = np.flatnonzero(~np.isfinite(level))
+    assert list(empty) == [9, 17]
+    assert np.median(np.abs(level[np.isfinite(level)] - STATIC_LEVEL_CM)) < 0.5
 
 
 CORRUPTIONS = {
