@@ -374,3 +374,41 @@ def test_replay_stats_on_the_real_fixture_frame(tmp_path: Path) -> None:
     power = np.mean(v[..., 0] ** 2 + v[..., 1] ** 2 + v[..., 2] ** 2 + v[..., 3] ** 2, axis=(0, 2)) / 2.0
     got = [out["rx_power_db"][f"RX{m}"] for m in range(4)]
     np.testing.assert_allclose(got, 10 * np.log10(power), atol=0.01)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Other file layouts of the same capture (written here from iwr6843.md, not by the project's encoder)
+# ---------------------------------------------------------------------------------------------------------
+
+
+def _iiqq_to_iqiq(raw: bytes) -> bytes:
+    """2-lane IIQQ (I first) -> IQIQ, as the DCA1000 CLI's reorder writes it."""
+    v = np.frombuffer(raw, dtype="<i2").reshape(-1, 4)  # I(n) I(n+1) Q(n) Q(n+1)
+    out = np.empty_like(v)
+    out[:, 0], out[:, 1], out[:, 2], out[:, 3] = v[:, 0], v[:, 2], v[:, 1], v[:, 3]
+    return out.tobytes()
+
+
+def _with_packet_headers(raw: bytes, payload: int = 1456) -> bytes:
+    """Each packet stored as u32 sequence (from 1), u32 payload size, u48 byte count before it, payload."""
+    out = bytearray()
+    for seq, start in enumerate(range(0, len(raw), payload), start=1):
+        chunk = raw[start : start + payload]
+        out += seq.to_bytes(4, "little") + len(chunk).to_bytes(4, "little") + start.to_bytes(6, "little") + chunk
+    return bytes(out)
+
+
+@pytest.mark.parametrize("layout", ["iqiq", "packet-headers"])
+def test_other_layouts_track_like_the_plain_file(layout: str, captures: dict[str, Path], tmp_path: Path) -> None:
+    src = captures["i-first-2tx-16loops"]
+    raw = (src / "capture.bin").read_bytes()
+    (tmp_path / "capture.cfg").write_text((src / "capture.cfg").read_text())
+    if layout == "iqiq":
+        (tmp_path / "capture.bin").write_bytes(_iiqq_to_iqiq(raw))
+        extra: tuple[str, ...] = ("--layout", "iqiq")
+    else:
+        (tmp_path / "capture.bin").write_bytes(_with_packet_headers(raw))
+        extra = ("--packet-headers",)
+    _track(src, 0.30)
+    _track(tmp_path, 0.30, *extra)
+    assert (tmp_path / "levels.csv").read_text() == (src / "levels.csv").read_text()
