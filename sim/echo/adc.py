@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -97,14 +98,19 @@ class AntennaPattern:
     def q_elevation(self) -> float:
         return self._exponent(self.hpbw_elevation_deg)
 
+    @cached_property
+    def _constants(self) -> tuple[float, float, float, float]:
+        """(G0, q_az / 2, q_el / 2, back-lobe gain), derived once per pattern."""
+        g0 = 10.0 ** (self.peak_gain_dbi / 10.0)
+        return g0, self.q_azimuth / 2, self.q_elevation / 2, g0 * 10.0 ** (self.back_lobe_db / 10.0)
+
     def power_gain(self, direction: np.ndarray) -> np.ndarray:
         """Linear power gain for unit directions [P, 3] (radar frame) -> float64 [P]."""
         u = np.asarray(direction, dtype=np.float64).reshape(-1, 3)
-        g0 = 10.0 ** (self.peak_gain_dbi / 10.0)
-        ca2 = np.clip(1.0 - u[:, 0] ** 2, 0.0, 1.0)
-        ce2 = np.clip(1.0 - u[:, 1] ** 2, 0.0, 1.0)
-        front = g0 * ca2 ** (self.q_azimuth / 2) * ce2 ** (self.q_elevation / 2)
-        back = g0 * 10.0 ** (self.back_lobe_db / 10.0)
+        g0, qa2, qe2, back = self._constants
+        ca2 = np.minimum(np.maximum(1.0 - u[:, 0] ** 2, 0.0), 1.0)
+        ce2 = np.minimum(np.maximum(1.0 - u[:, 1] ** 2, 0.0), 1.0)
+        front = g0 * ca2**qa2 * ce2**qe2
         return np.where(u[:, 2] > 0, np.maximum(front, back), back)
 
 
@@ -116,9 +122,12 @@ ISOTROPIC = AntennaPattern(peak_gain_dbi=0.0, hpbw_azimuth_deg=180.0, hpbw_eleva
 def hpf_response(beat_freq_hz: np.ndarray, cfg: RadarConfig) -> np.ndarray:
     """Steady-state complex gain of the IF high-pass chain (HPF1 and HPF2, first order each) at beat
     frequencies [P] Hz -> complex128 [P]."""
-    f = np.asarray(beat_freq_hz, dtype=np.float64)
+    return _hpf(np.asarray(beat_freq_hz, dtype=np.float64), (cfg.profile.hpf1_corner_hz, cfg.profile.hpf2_corner_hz))
+
+
+def _hpf(f: np.ndarray, corners_hz: tuple[float, ...]) -> np.ndarray:
     h = np.ones(f.shape, dtype=np.complex128)
-    for fc in (cfg.profile.hpf1_corner_hz, cfg.profile.hpf2_corner_hz):
+    for fc in corners_hz:
         x = 1j * f / fc
         h *= x / (1.0 + x)
     return h
@@ -151,14 +160,20 @@ def gaussian_float32(rng: np.random.Generator, shape: tuple[int, ...]) -> np.nda
     """Standard normal float32 samples by the Box-Muller transform of float32 uniforms (twice as fast as
     ``rng.standard_normal`` here; exact Gaussian up to the 24-bit uniform's resolution, tails cut at 5.8 sigma).
     """
-    n = int(np.prod(shape))
+    n = math.prod(shape)
     half = (n + 1) // 2
     u = rng.random((2, half), dtype=np.float32)
-    r = np.sqrt(np.float32(-2.0) * np.log1p(-u[0]))  # 1 - u in (0, 1]: no log(0)
-    a = u[1] * np.float32(2.0 * np.pi)
+    r = np.negative(u[0])
+    np.log1p(r, out=r)  # 1 - u in (0, 1]: no log(0)
+    r *= np.float32(-2.0)
+    np.sqrt(r, out=r)
+    a = u[1]
+    a *= np.float32(2.0 * np.pi)
     out = np.empty((2, half), dtype=np.float32)
-    np.multiply(r, np.cos(a), out=out[0])
-    np.multiply(r, np.sin(a), out=out[1])
+    np.cos(a, out=out[0])
+    out[0] *= r
+    np.sin(a, out=out[1])
+    out[1] *= r
     return out.reshape(-1)[:n].reshape(shape)
 
 
@@ -221,6 +236,7 @@ class AdcSynthesis:
         self.tx_voltage = math.sqrt(10.0 ** ((tx_power_dbm - 30.0) / 10.0))
         self.noise_sigma_counts = self.counts_per_sqrt_w * math.sqrt(noise_power_w(cfg, noise_figure_db) / 2.0)
         self.fk_tk = self.freqs_hz * self.t_k_s
+        self._hpf_corners_hz = (p.hpf1_corner_hz, p.hpf2_corner_hz)
         self._fk32 = self.freqs_hz.astype(np.float32)
         # leakage is a coupling, not a radiated path: no antenna pattern; computed once
         self._leakage_signal = (
@@ -235,38 +251,59 @@ class AdcSynthesis:
         """
         if len(echoes) == 0:
             return np.zeros(self.shape, dtype=np.complex64)
-        n_chirps, n_rx, n = self.shape
-        fk = self.freqs_hz
-        v = np.asarray(echoes.velocity_m_per_s, dtype=np.float64)
-        moving = v != 0.0
-        n_moving = int(np.count_nonzero(moving))
-        tau = np.asarray(echoes.delay_s, dtype=np.float64)[:, None]  # [P, 1]
-        ux = np.asarray(echoes.direction, dtype=np.float64)[:, 0:1]
+        return self._beat(
+            np.asarray(echoes.delay_s, dtype=np.float64),
+            np.asarray(echoes.amplitude),
+            np.asarray(echoes.direction, dtype=np.float64)[:, 0],
+            np.asarray(echoes.velocity_m_per_s, dtype=np.float64),
+        )
+
+    def _rx_terms(self, tau: np.ndarray, amp: np.ndarray, ux: np.ndarray, v: np.ndarray | None) -> np.ndarray:
+        """Per path and receiver at chirp 0: complex64 [M, P, K] (``v`` None: static paths)."""
+        tau = tau[:, None]  # [P, 1]
         # chirp 0, RX0: the residual video phase and the motion within the chirp
-        cyc = fk * tau - (0.5 * self.slope_hz_per_s) * tau**2
-        if n_moving:
+        cyc = self.freqs_hz * tau - (0.5 * self.slope_hz_per_s) * tau**2
+        if v is not None:
             cyc += ((2.0 / C_M_PER_S) * v)[:, None] * self.fk_tk
         base = _cis(cyc)
-        base *= np.asarray(echoes.amplitude).astype(np.complex64)[:, None]  # [P, K]
-        step_m = _cis_small(self._fk32, (-(self.rx_spacing_m / C_M_PER_S) * ux))  # [P, K], < 1 cycle
+        base *= amp.astype(np.complex64)[:, None]  # [P, K]
+        step_m = _cis_small(self._fk32, (-(self.rx_spacing_m / C_M_PER_S) * ux[:, None]))  # [P, K], < 1 cycle
+        n_rx = self.shape[1]
         right = np.empty((n_rx,) + base.shape, dtype=np.complex64)  # [M, P, K]
         right[0] = base
         for m in range(1, n_rx):
             np.multiply(right[m - 1], step_m, out=right[m])
-        if n_moving == 0:
-            return np.broadcast_to(right.sum(axis=1), self.shape).copy()
-        if n_moving < len(v):
-            out = np.broadcast_to(right[:, ~moving].sum(axis=1), self.shape).copy()
-            right = right[:, moving]
-        else:
-            out = np.zeros(self.shape, dtype=np.complex64)
-        step_c = _cis(fk * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[moving])[:, None])  # [Pm, K], any size
+        return right
+
+    def _beat(self, tau: np.ndarray, amp: np.ndarray, ux: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`beat` on arrays: delays [P] s, amplitudes [P], direction cosines along the array [P],
+        velocities [P] m/s. Static and moving paths are computed apart, each group summed in path order."""
+        n_chirps = self.shape[0]
+        moving = v != 0.0
+        n_moving = int(np.count_nonzero(moving))
+        has_static = n_moving < v.shape[0]
+        if has_static:
+            if n_moving:
+                st = ~moving
+                static = self._rx_terms(tau[st], amp[st], ux[st], None)
+                tau, amp, ux, v = tau[moving], amp[moving], ux[moving], v[moving]
+            else:
+                static = self._rx_terms(tau, amp, ux, None)
+            out = np.empty(self.shape, dtype=np.complex64)
+            out[:] = static.sum(axis=1)  # [M, K] broadcast over chirps
+            if n_moving == 0:
+                return out
+        right = self._rx_terms(tau, amp, ux, v)  # [M, Pm, K]
+        step_c = _cis(self.freqs_hz * ((2.0 * self.chirp_period_s / C_M_PER_S) * v)[:, None])  # [Pm, K], any size
         left = np.empty((n_chirps, 1) + step_c.shape, dtype=np.complex64)  # [C, 1, Pm, K]
         left[0, 0] = 1.0
         for c in range(1, n_chirps):
             np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
-        out += np.multiply(left, right[None]).sum(axis=2)  # [C, M, K]
-        return out
+        acc = np.multiply(left, right[None]).sum(axis=2)  # [C, M, K], summed over paths in order
+        if has_static:
+            out += acc
+            return out
+        return acc
 
     def signal(self, echoes: Echoes) -> np.ndarray:
         """Noise-free, unquantized signal of ``echoes`` in ADC counts (patterns, HPF, TX power and scaling
@@ -280,10 +317,16 @@ class AdcSynthesis:
         return self._signal_of(echoes, amp)
 
     def _signal_of(self, echoes: Echoes, amp: np.ndarray) -> np.ndarray:
+        tau = np.asarray(echoes.delay_s, dtype=np.float64)
         if self.hpf:
-            amp = amp * hpf_response(self.slope_hz_per_s * np.asarray(echoes.delay_s), self.config)
+            amp = amp * _hpf(self.slope_hz_per_s * tau, self._hpf_corners_hz)
         amp = amp * (self.tx_voltage * self.counts_per_sqrt_w)
-        return self.beat(Echoes(echoes.delay_s, amp, echoes.direction, echoes.velocity_m_per_s, echoes.label))
+        return self._beat(
+            tau,
+            amp,
+            np.asarray(echoes.direction, dtype=np.float64)[:, 0],
+            np.asarray(echoes.velocity_m_per_s, dtype=np.float64),
+        )
 
     def __call__(
         self, echoes: Echoes, rng: np.random.Generator | None = None, static_signal: np.ndarray | None = None
@@ -299,7 +342,9 @@ class AdcSynthesis:
             x += static_signal
         xf = x.view(np.float32)  # [C, M, 2K]: I, Q interleaved
         if rng is not None:
-            xf += gaussian_float32(rng, xf.shape) * np.float32(self.noise_sigma_counts)
+            noise = gaussian_float32(rng, xf.shape)
+            noise *= np.float32(self.noise_sigma_counts)
+            xf += noise
         if self.quantize:
             np.rint(xf, out=xf)
             np.clip(xf, -INT16_MAX - 1, INT16_MAX, out=xf)
