@@ -292,7 +292,7 @@ def _registered_trackers() -> list[str]:
 @pytest.mark.slow
 def test_every_tracker_table(runs: _Runs) -> None:
     trackers = _registered_trackers()
-    names = ["incremental", "pour-0db-14deg"]
+    names = ["incremental", "pour-0db-14deg", "pour-6db-14deg"]
     keys = [(n, t, ()) for n in names for t in trackers]
     results = runs.get(keys)
     print()
