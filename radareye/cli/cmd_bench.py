@@ -141,7 +141,7 @@ def run_demo(args: argparse.Namespace) -> int:
     summary = run_suite(suite, out, trackers=trackers, executor=args.executor, command=["radareye", *sys.argv[1:]])
     _plot(out)
     table = headline_table(summary)
-    (out / "headline.md").write_text(table + "\n")
+    (out / "headline.md").write_text(table + "\n\n" + sweep_table(summary) + "\n")
     print(table)
     print(
         f"demo: {summary['n_trials']} trials ({summary['n_failed']} failed) in {time.perf_counter() - t0:.0f} s; "
@@ -219,4 +219,23 @@ def headline_table(summary: dict[str, Any]) -> str:
     skipped = summary.get("skipped_trackers") or {}
     for name, why in skipped.items():
         lines.append(f"| {name} | skipped: {why} ||||||||")
+    return "\n".join(lines)
+
+
+def sweep_table(summary: dict[str, Any]) -> str:
+    """Markdown table of the sweep groups: median / p95 error [cm] and lock loss per case x tracker."""
+    groups = [g for g, v in summary.get("groups", {}).items() if v.get("role") == "sweep"]
+    rows = [r for r in summary.get("table", []) if r["group"] in groups and r["case"] != "*"]
+    if not rows:
+        return ""
+    lines = [
+        "| sweep | case | tracker | median [cm] | p95 [cm] | lock loss | trials |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        med, p95, ll = r.get("median_err_cm"), r.get("p95_err_cm"), r.get("lock_loss_frac")
+        lines.append(
+            f"| {r['group']} | {r['case']} | {r['tracker']} | {'-' if med is None else f'{med:.3f}'} | "
+            f"{'-' if p95 is None else f'{p95:.3f}'} | {'-' if ll is None else f'{ll:.1%}'} | {r['n_trials']} |"
+        )
     return "\n".join(lines)
