@@ -677,10 +677,12 @@ def write_results(
         if res.data:
             np.savez_compressed(out / "trials" / f"{res.spec.trial_id}.npz", **res.data)
     (out / "suite.toml").write_text(suite.text)
+    prov = provenance(suite, executor, command)
+    prov["seeds"] = sorted({r.spec.seed for r in results})
     summary = {
         "suite": suite.name,
         "description": suite.description,
-        "provenance": provenance(suite, executor, command),
+        "provenance": prov,
         "trials": [
             {
                 "trial_id": r.spec.trial_id,
@@ -803,6 +805,7 @@ def provenance(suite: Suite | None, executor: str, command: Sequence[str] | None
     repo = Path(__file__).resolve().parents[1]
     return {
         "git_commit": _git(repo, "rev-parse", "HEAD"),
+        "git_dirty_files": len((_git(repo, "status", "--porcelain", "--untracked-files=no") or "").splitlines()),
         "git_dirty": bool(_git(repo, "status", "--porcelain", "--untracked-files=no")),
         "packages": versions,
         "python": platform.python_version(),

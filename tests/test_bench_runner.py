@@ -152,7 +152,7 @@ def test_toy_suite_results_csv_and_summary(tmp_path) -> None:
     peak = next(r for r in s2["table"] if r["group"] == "pour" and r["case"] == "*" and r["tracker"] == "peak")
     assert peak["latency_median_ms"] > 0.15  # the toy's second tracker takes 0.2 ms, the first 0.1 ms
     prov = s2["provenance"]
-    assert prov["suite_sha256"] == suite.sha256 and prov["executor"] == "inline"
+    assert prov["suite_sha256"] == suite.sha256 and prov["executor"] == "inline" and prov["seeds"] == [7, 8]
     assert set(prov["packages"]) >= {"numpy", "radareye"} and prov["machine"]["cpu_count"] >= 1
     assert (tmp_path / "suite.toml").read_text() == TOY
     assert [t["status"] for t in s2["trials"]].count("failed") == 1
