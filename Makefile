@@ -39,8 +39,9 @@ format: $(STAMP)
 	$(BIN)/ruff format .
 	$(BIN)/ruff check --fix .
 
+# The pipeline's matrices are small: one BLAS thread is several times faster than OpenBLAS's pool on 2 cores.
 test: system-deps $(STAMP) lint
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 clean:
 	rm -rf $(VENV) results .pytest_cache .ruff_cache
