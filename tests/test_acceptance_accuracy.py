@@ -12,8 +12,8 @@ the real fixture frame, noise 25 counts):
   surface's range at ~43 % of the pour.
 - ``pour-6db-25deg``: same, interferer +6 dB at 25 deg.
 - ``pour-6db-14deg``: same, interferer +6 dB at 14 deg (known failure, xfail).
-- ``leakage-4000``: static 3.5 cm with the leakage at 4000 counts (~+5.5 dB over the surface; known failure
-  under the exact contract, xfail).
+- ``leakage-4000``: static 3.5 cm with the leakage at 4000 counts (~+5.5 dB over the surface), exact
+  contract (no --container-height).
 
 The bounds asserted are the measured numbers with margin (see the report for the exact values); the table of
 every registered tracker is printed by ``test_every_tracker_table`` (``pytest -s``).
@@ -179,13 +179,11 @@ def test_physics_reacquires_after_strong_interferer_leaves(runs: _Runs) -> None:
     assert delay_s < 1.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="exact contract (no --container-height): the default grid starts at 6 cm, inside the Hann main "
-    "lobe of a 3 cm TX->RX leakage; a leakage above ~1.3x the surface echo wins and the level reads "
-    "H - 6 cm (24 cm) on every frame; see report",
-)
 def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
+    """Exact contract (no --container-height): the default range window starts at 6 cm, inside the Hann main
+    lobe of the 3 cm leakage. At HEAD d2ac557 a leakage above ~1.3x the surface echo won the static start
+    (argmax on the window's first cell) and the level read H - 6 cm = 24 cm on every frame; it passes with
+    the start taken from an interior range peak (``strongest_interior_peak`` in radareye/track/physics.py)."""
     level, truth, _ = runs.one("leakage-4000")
     s = _stats(level, truth, np.ones(truth.size, dtype=bool))
     print(f"leakage 4000 counts, exact contract: physics {_fmt(s)}")
@@ -193,8 +191,7 @@ def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
 
 
 def test_strong_leakage_with_container_height_is_fine(runs: _Runs) -> None:
-    """The same capture with --container-height (the range window then starts at the rim): the failure
-    above is the range window, not the leakage's sidelobes."""
+    """The same capture with --container-height (the range window then starts at the rim)."""
     level, truth, _ = runs.one("leakage-4000", "physics", "--container-height", "0.10")
     s = _stats(level, truth, np.ones(truth.size, dtype=bool))
     print(f"leakage 4000 counts, --container-height 0.10: physics {_fmt(s)}")
@@ -233,29 +230,16 @@ POUR_VARIANTS = {
     "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 1.0),
     "offset-2cm": ("default", synth.Scene(interferer_db=0.0, lateral_offset_m=0.02), 1.0),  # 0.55
     "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 1.0),  # 0.42
-    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 1.0),  # xfail: 30.5
+    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 1.0),  # 0.44 (was 30.5)
 }
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            n,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="radar 0.40 m above an empty container: the bottom echo (~1000 counts) is weaker than the "
-                "3 cm leakage (1300 counts, as in the real fixture) at the 6 cm edge of the default range "
-                "window; the tracker starts there (level 34.0 cm = H - 6 cm) and stays for the whole pour",
-            ),
-        )
-        if n == "height-0.40"
-        else n
-        for n in POUR_VARIANTS
-    ],
-)
+@pytest.mark.parametrize("name", list(POUR_VARIANTS))
 def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
+    """0 dB pour on another waveform/mount. ``height-0.40`` starts with an empty container whose bottom echo
+    (~1000 counts) is weaker than the leakage (1300 counts, as in the real fixture frame) at the 6 cm edge of
+    the default window: at HEAD d2ac557 the tracker started there (34.0 cm = H - 6 cm) for the whole pour."""
     cfg_name, scene, bound_cm = POUR_VARIANTS[name]
     text = _variant_cfg(cfg_name)
     period_s = synth.parse_waveform(text).period_s
