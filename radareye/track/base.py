@@ -66,6 +66,27 @@ def opening_mask(grid: AoaTofGrid, geometry: MountGeometry, margin_m: float = 0.
     return mask
 
 
+def container_range_mask(grid: AoaTofGrid, geometry: MountGeometry, margin_m: float = 0.01) -> np.ndarray:
+    """Cells whose range a liquid surface inside the container can have: the specular surface echo's range is
+    ``radar_height_m - level`` (:mod:`radareye.dsp.geometry`), so it lies between the bottom (level 0) and
+    the rim (level = ``container_height_m``; the radar when the height is unknown), give or take
+    ``margin_m`` for the refinement. Echoes beyond the bottom (the table around the container) or above the
+    rim (gripper, source container, leakage) are never the surface. All cells are kept when no grid range
+    qualifies.
+
+    Returns:
+        bool [n_angle, n_range] (constant along angle).
+    """
+    r = np.asarray(grid.ranges_m, dtype=np.float64)
+    far = geometry.radar_height_m + margin_m
+    height = geometry.container_height_m
+    near = (geometry.radar_height_m - height - margin_m) if height is not None else -np.inf
+    keep = (r >= near) & (r <= far)
+    if not keep.any():
+        keep[:] = True
+    return np.broadcast_to(keep[None, :], grid.shape).copy()
+
+
 def spectrum_usable(power: np.ndarray) -> bool:
     """True when a spectrum can support an estimate: finite everywhere and not all zero."""
     return bool(np.isfinite(power).all() and power.max() > 0.0)
@@ -204,6 +225,7 @@ register_tracker(
     max_flow_ml_per_s=None,
     monotone=False,
     opening_window=False,
+    inside_container=False,
     refine=None,
 )
 register_tracker("peak", "radareye.track.peak:PeakTracker", "argmax of each spectrum (paper's peak detection)")
@@ -221,6 +243,7 @@ __all__ = [
     "load_tracker_class",
     "make_tracker",
     "opening_mask",
+    "container_range_mask",
     "range_m_from_level",
     "register_tracker",
     "spectrum_usable",

@@ -21,7 +21,7 @@ import numpy as np
 from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
-from radareye.track.base import Tracker, opening_mask, spectrum_usable
+from radareye.track.base import Tracker, container_range_mask, opening_mask, spectrum_usable
 from radareye.track.physics import penalty_weights
 from radareye.track.refine import RangeRefiner
 
@@ -125,6 +125,7 @@ class LiteralPhysicsTracker(Tracker):
         monotone: bool = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
+        inside_container: bool = True,
         refine: str | None = "parabolic",
         history: int = 0,
         frame_period_s: float = 0.02,
@@ -149,6 +150,8 @@ class LiteralPhysicsTracker(Tracker):
         self.monotone, self.slosh_cells = monotone, slosh_cells
         self.opening_window = opening_window
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
+        if inside_container:
+            self.mask &= container_range_mask(grid, geometry)
         self.refiner = RangeRefiner(refine, grid, geometry)
         self.frame_period_s = frame_period_s
         self.reset(None)
@@ -221,7 +224,15 @@ class LiteralPhysicsTracker(Tracker):
             self._init_n += 1
             self._updates.append("init")
             cells = [(i, j) for i in range(n_a) for j in range(n_r) if self.mask[i, j]]
-            best = max(cells, key=lambda c: (self._init[c[0]][c[1]], -c[0] * n_r - c[1]))
+            v = self._init
+            interior = [
+                (i, j)
+                for (i, j) in cells
+                if 0 < j < n_r - 1
+                and v[i][j] > (v[i][j - 1] if self.mask[i, j - 1] else -math.inf)
+                and v[i][j] >= (v[i][j + 1] if self.mask[i, j + 1] else -math.inf)
+            ]
+            best = max(interior or cells, key=lambda c: (v[c[0]][c[1]], -c[0] * n_r - c[1]))
             if self._init_n >= self.init_frames:
                 self._pin(best)
                 self._last_t = t

@@ -42,7 +42,9 @@ Start
 ``reset(initial)`` with a level estimate pins the path's predecessor of slot 0 to that cell (its ``bin``, or
 the cell nearest its level): the static level before pouring is the reliable start. ``reset(None)`` (the
 default) takes the first ``init_frames`` spectra as the static pre-pour period: the estimate during it is the
-argmax of their running mean (inside the opening window), and the DP then starts from that cell.
+strongest interior range peak of their running mean (inside the opening window; :func:`strongest_interior_peak`
+skips maxima on the grid's edge cells, which belong to echoes outside the window such as the TX->RX leakage),
+and the DP then starts from that cell.
 ``init_frames=0`` starts the DP free (every cell equally likely).
 
 Beyond the paper (each an option; ``physics-paper`` in the registry turns them all off)
@@ -57,6 +59,9 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
   refinement follows). A per-transition tolerance, not cumulative. Only valid for filling captures.
 - ``opening_window`` (default on): the surface echo comes from inside the container's opening: cells whose
   direction at their range falls outside it (:func:`radareye.track.base.opening_mask`) are unreachable.
+- ``inside_container`` (default on): the surface lies between the bottom and the rim, so ranges beyond the
+  bottom (the table around the container) or above the rim are unreachable
+  (:func:`radareye.track.base.container_range_mask`, 1 cm margin).
 - ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
 
 What each adds (``python -m benchmarks.track_synthetic``, seed 0; |error| max over 140 frames): in a 0.3 s
@@ -85,7 +90,7 @@ from numpy.lib.stride_tricks import as_strided
 from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
-from radareye.track.base import Tracker, opening_mask
+from radareye.track.base import Tracker, container_range_mask, opening_mask
 from radareye.track.refine import RangeRefiner
 
 #: dtype of the DP arrays: float32 halves the memory traffic; E is shifted to min 0 every update, so its
@@ -274,6 +279,24 @@ def candidates_to_power(
     return out
 
 
+def strongest_interior_peak(power: np.ndarray, mask: np.ndarray) -> int:
+    """Flat index of the strongest cell of ``power`` [n_a, n_r] that is a local maximum along range strictly
+    inside the grid (P[j-1] < P[j] >= P[j+1], 0 < j < n_r - 1) and allowed by ``mask``; the plain masked argmax
+    when there is none.
+
+    A maximum on the grid's first or last range cell is the main-lobe tail of an echo outside the window (the
+    TX->RX leakage just before the nearest range, the table beyond the bottom), never the surface, which lies
+    inside the window; this is how the static start avoids them.
+    """
+    p = np.where(mask, power, -np.inf)
+    if p.shape[1] >= 3:
+        peak = np.zeros(p.shape, dtype=bool)
+        peak[:, 1:-1] = (p[:, 1:-1] > p[:, :-2]) & (p[:, 1:-1] >= p[:, 2:])
+        if peak.any():
+            return int(np.argmax(np.where(peak, p, -np.inf)))
+    return int(np.argmax(p))
+
+
 class PhysicsTracker(Tracker):
     """The paper's min-cost path tracker, incremental, with optional physics priors (module docstring).
 
@@ -287,6 +310,8 @@ class PhysicsTracker(Tracker):
         rate_margin_cm_per_s: extra rate allowed for slosh and ripple [cm/s].
         monotone: filling is monotone (see the module docstring); ``slosh_cells`` its tolerance.
         opening_window: restrict the path to cells inside the container's opening.
+        inside_container: restrict the path to ranges between the bottom and the rim
+            (:func:`radareye.track.base.container_range_mask`).
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
         history: back-pointer slots kept for :meth:`path` (ring buffer).
         frame_period_s: time between updates used for the rate bound when spectra carry no usable time.
@@ -309,6 +334,7 @@ class PhysicsTracker(Tracker):
         monotone: bool = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
+        inside_container: bool = True,
         refine: str | None = "parabolic",
         history: int = 4096,
         frame_period_s: float = 0.02,
@@ -331,6 +357,7 @@ class PhysicsTracker(Tracker):
         self.monotone = bool(monotone)
         self.slosh_cells = int(slosh_cells)
         self.opening_window = bool(opening_window)
+        self.inside_container = bool(inside_container)
         self.refine = refine
         self.refiner = RangeRefiner(refine, grid, geometry)
         self.history = int(history)
@@ -344,6 +371,8 @@ class PhysicsTracker(Tracker):
             area_m2 = math.pi * geometry.container_radius_m**2
             self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
+        if inside_container:
+            self.mask &= container_range_mask(grid, geometry)
         self._mask_cost = np.where(self.mask, 0.0, np.inf).astype(DP_DTYPE)
         self._mask01 = self.mask.astype(np.float32)
         self.penalty_unit = penalty_unit
@@ -470,8 +499,7 @@ class PhysicsTracker(Tracker):
             self._init_sum += p
             self._init_count += 1
             self._updates.append(_INIT)
-            mean = np.where(self.mask, self._init_sum, -np.inf)
-            cell = int(np.argmax(mean))
+            cell = strongest_interior_peak(self._init_sum, self.mask)
             if self._init_count >= self.init_frames:
                 self._seed(cell)
                 self._last_t = float(time_s)
