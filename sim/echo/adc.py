@@ -295,11 +295,14 @@ class AdcSynthesis:
                 return out
         right = self._rx_terms(tau, amp, ux, v)  # [M, Pm, K]
         step_c = _cis(self.freqs_hz * ((2.0 * self.chirp_period_s / C_M_PER_S) * v)[:, None])  # [Pm, K], any size
-        left = np.empty((n_chirps, 1) + step_c.shape, dtype=np.complex64)  # [C, 1, Pm, K]
-        left[0, 0] = 1.0
-        for c in range(1, n_chirps):
-            np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
-        acc = np.multiply(left, right[None]).sum(axis=2)  # [C, M, K], summed over paths in order
+        acc = np.empty(self.shape, dtype=np.complex64)  # [C, M, K], summed over paths in order
+        acc[0] = right.sum(axis=1)  # chirp 0: the chirp step to the power 0 is exactly 1
+        if n_chirps > 1:
+            left = np.empty((n_chirps - 1, 1) + step_c.shape, dtype=np.complex64)  # chirps 1.., [C-1, 1, Pm, K]
+            left[0, 0] = step_c
+            for c in range(1, n_chirps - 1):
+                np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
+            np.multiply(left, right[None]).sum(axis=2, out=acc[1:])
         if has_static:
             out += acc
             return out

@@ -418,11 +418,12 @@ class AnalyticSynthesizer:
             point = (float(c_mid[0] + qx), float(c_mid[1] + qy), float(c_mid[2] + qz))
             paths.add1(2.0 * d_near, complex(amp), point, 0.0, "source_wall")
 
-    def _facets(self, state: SceneState) -> list[tuple]:
-        """World-frame facets of this frame: the gripper boxes' six faces each (label ``gripper``), then the
-        source's outer bottom (a disc, ``source_bottom``). Each is (centre, normal, t1, t2, len1, len2, gamma,
-        is_disc, label) with 3-vectors as float tuples; the boxes' local face layout is built once per gripper
-        geometry."""
+    def _facets(self, state: SceneState, r0) -> list[tuple]:
+        """World-frame facets of this frame that face the radar: the gripper boxes' six faces each (label
+        ``gripper``), then the source's outer bottom (a disc, ``source_bottom``). Each is (centre, normal, t1,
+        t2, len1, len2, gamma, is_disc, label, h) with 3-vectors as float tuples and ``h > 0`` the radar's
+        height above the facet's plane (faces turned away return neither a single nor a double bounce); the
+        boxes' local face layout is built once per gripper geometry."""
         boxes = state.gripper
         src = state.source
         key = tuple((b.name, b.half_extents_m.tobytes(), b.material) for b in boxes)
@@ -439,44 +440,30 @@ class AnalyticSynthesizer:
                     faces.append((i, s, s * e[i], j, k, 2 * e[j], 2 * e[k], g))
                 layout.append(faces)
             self._facet_local = layout
+        rx, ry, rz = r0
         out = []
         for b, faces in zip(boxes, self._facet_local, strict=True):
             rt = b.pose.rotation.T.tolist()  # rows: the box's axes in world coordinates
             px, py, pz = b.pose.position_m.tolist()
             for i, s, off, j, k, l1, l2, g in faces:
                 ci = rt[i]
-                out.append(
-                    (
-                        (off * ci[0] + px, off * ci[1] + py, off * ci[2] + pz),
-                        (s * ci[0], s * ci[1], s * ci[2]),
-                        tuple(rt[j]),
-                        tuple(rt[k]),
-                        l1,
-                        l2,
-                        g,
-                        False,
-                        "gripper",
-                    )
-                )
+                c = (off * ci[0] + px, off * ci[1] + py, off * ci[2] + pz)
+                n = (s * ci[0], s * ci[1], s * ci[2])
+                h = n[0] * (rx - c[0]) + n[1] * (ry - c[1]) + n[2] * (rz - c[2])
+                if h > 0:
+                    out.append((c, n, tuple(rt[j]), tuple(rt[k]), l1, l2, g, False, "gripper", h))
         if src is not None:
             sr = src.pose.rotation.T.tolist()
             ax = sr[2]
             t = src.wall_thickness_m
             spx, spy, spz = src.pose.position_m.tolist()
             d = 2 * (src.inner_radius_m + t)
-            out.append(
-                (
-                    (spx - t * ax[0], spy - t * ax[1], spz - t * ax[2]),
-                    (-ax[0], -ax[1], -ax[2]),
-                    tuple(sr[0]),
-                    tuple(sr[1]),
-                    d,
-                    d,
-                    _slab(src.material, t, self.freq_hz)[0],
-                    True,
-                    "source_bottom",
-                )
-            )
+            c = (spx - t * ax[0], spy - t * ax[1], spz - t * ax[2])
+            n = (-ax[0], -ax[1], -ax[2])
+            h = n[0] * (rx - c[0]) + n[1] * (ry - c[1]) + n[2] * (rz - c[2])
+            if h > 0:
+                g = _slab(src.material, t, self.freq_hz)[0]
+                out.append((c, n, tuple(sr[0]), tuple(sr[1]), d, d, g, True, "source_bottom", h))
         return out
 
     def _facet_mono(self, r0, facet) -> tuple[float, complex, tuple] | None:
@@ -490,16 +477,16 @@ class AnalyticSynthesizer:
         the facet point nearest the foot, its centre-frequency phase kept. Otherwise (oblique): the far-field
         plate ``Gamma A cos / (4 pi R^2) sinc sinc`` (discs: ``2 J1(x)/x``) at the facet centre, capped by
         the mirror limit. Returns (round-trip length, amplitude, arrival point), or None when the radar is
-        behind the facet.
+        not in front of the facet (``h <= 0.1 mm``).
         """
-        c, nrm, t1, t2, len1, len2, gamma, is_disc, _ = facet
-        dx, dy, dz = r0[0] - c[0], r0[1] - c[1], r0[2] - c[2]
-        h = nrm[0] * dx + nrm[1] * dy + nrm[2] * dz  # radar's height above the facet plane (> 0: in front)
+        c, nrm, t1, t2, len1, len2, gamma, is_disc, _, h = facet  # h: radar's height above the facet plane
         if not h > 1e-4:
             return None
+        dx, dy, dz = r0[0] - c[0], r0[1] - c[1], r0[2] - c[2]
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         cos_t = min(max(h / r, 0.0), 1.0)
-        # foot - centre, in the facet plane (sign as in the original layout: -(d - h n))
+        # -(foot - centre), in the facet plane: the sign the layout has always had (see the xfail test in
+        # tests/test_echo_speed_equivalence.py: the near-specular point is mirrored about the centre)
         fx, fy, fz = -dx + h * nrm[0], -dy + h * nrm[1], -dz + h * nrm[2]
         xf = fx * t1[0] + fy * t1[1] + fz * t1[2]
         yf = fx * t2[0] + fy * t2[1] + fz * t2[2]
@@ -656,7 +643,7 @@ class AnalyticSynthesizer:
         # facets: gripper box faces, source wall and bottom
         src = state.source
         if state.gripper or src is not None:
-            facets = self._facets(state)
+            facets = self._facets(state, r0)
             for fc in facets:
                 mono = self._facet_mono(r0, fc)
                 if mono is not None and abs(mono[1]) > self.min_amplitude:
@@ -734,45 +721,51 @@ class AnalyticSynthesizer:
     def _double(self, paths, r0, surf, normal, base, axis, a_in, g_s, rho_s, facets) -> None:
         """radar -> facet -> surface -> radar (and reverse): bistatic PO towards the radar's image."""
         h, foot = surf
-        img = (r0[0] - 2.0 * h * normal[0], r0[1] - 2.0 * h * normal[1], r0[2] - 2.0 * h * normal[2])
-        fa = _dot(_sub(foot, base), axis)
-        surface_centre = (base[0] + fa * axis[0], base[1] + fa * axis[1], base[2] + fa * axis[2])
+        rx, ry, rz = r0
+        nx, ny, nz = normal
+        ix, iy, iz = rx - 2.0 * h * nx, ry - 2.0 * h * ny, rz - 2.0 * h * nz  # the radar's image
+        ax, ay, az = axis
+        fa = (foot[0] - base[0]) * ax + (foot[1] - base[1]) * ay + (foot[2] - base[2]) * az
+        scx, scy, scz = base[0] + fa * ax, base[1] + fa * ay, base[2] + fa * az  # the surface's centre
         a2 = a_in * a_in
         k = self.k
         found = []  # (length, amplitude, facet centre, bounce point)
-        for c, nrm, t1, t2, len1, len2, gamma, is_disc, _ in facets:
-            # the facet must face both the radar and its image below the surface
-            if not (_dot(nrm, _sub(r0, c)) > 0 and _dot(nrm, _sub(img, c)) > 0):
+        for c, nrm, t1, t2, len1, len2, gamma, is_disc, _, _ in facets:  # all face the radar
+            cx, cy, cz = c
+            # the facet must also face the radar's image below the surface
+            if not nrm[0] * (ix - cx) + nrm[1] * (iy - cy) + nrm[2] * (iz - cz) > 0:
                 continue
-            hf = _dot(_sub(c, foot), normal)  # facet height above the surface
+            hf = (cx - foot[0]) * nx + (cy - foot[1]) * ny + (cz - foot[2]) * nz  # facet height above the surface
             if not hf > 0:
                 continue
-            v1 = _sub(c, r0)
-            r1 = math.sqrt(_dot(v1, v1))
+            v1x, v1y, v1z = cx - rx, cy - ry, cz - rz
+            r1 = math.sqrt(v1x * v1x + v1y * v1y + v1z * v1z)
             m1 = max(r1, 1e-12)
-            u1 = (v1[0] / m1, v1[1] / m1, v1[2] / m1)
-            v2 = _sub(img, c)
-            r2 = math.sqrt(_dot(v2, v2))
+            u1x, u1y, u1z = v1x / m1, v1y / m1, v1z / m1
+            v2x, v2y, v2z = ix - cx, iy - cy, iz - cz
+            r2 = math.sqrt(v2x * v2x + v2y * v2y + v2z * v2z)
             m2 = max(r2, 1e-12)
-            u2 = (v2[0] / m2, v2[1] / m2, v2[2] / m2)
+            u2x, u2y, u2z = v2x / m2, v2y / m2, v2z / m2
             # bounce point on the surface plane along facet -> image, inside the opening
-            s = hf / max(-_dot(u2, normal), 1e-9)
-            bounce = (c[0] + s * u2[0], c[1] + s * u2[1], c[2] + s * u2[2])
-            off = _sub(bounce, surface_centre)
-            oa = _dot(off, axis)
-            off = (off[0] - oa * axis[0], off[1] - oa * axis[1], off[2] - oa * axis[2])
-            if not _dot(off, off) < a2:
+            s = hf / max(-(u2x * nx + u2y * ny + u2z * nz), 1e-9)
+            bounce = (cx + s * u2x, cy + s * u2y, cz + s * u2z)
+            ox, oy, oz = bounce[0] - scx, bounce[1] - scy, bounce[2] - scz
+            oa = ox * ax + oy * ay + oz * az
+            ox, oy, oz = ox - oa * ax, oy - oa * ay, oz - oa * az
+            if not ox * ox + oy * oy + oz * oz < a2:
                 continue
-            q = _sub(u1, u2)
-            obliq = 0.5 * abs(_dot(nrm, _sub(u2, u1)))
+            qx, qy, qz = u1x - u2x, u1y - u2y, u1z - u2z
+            obliq = 0.5 * abs(nrm[0] * (u2x - u1x) + nrm[1] * (u2y - u1y) + nrm[2] * (u2z - u1z))
             if is_disc:
                 area = math.pi * (0.5 * len1) ** 2
-                qn = _dot(q, nrm)
-                qt = math.sqrt(max(_dot(q, q) - qn**2, 0.0))
+                qn = qx * nrm[0] + qy * nrm[1] + qz * nrm[2]
+                qt = math.sqrt(max(qx * qx + qy * qy + qz * qz - qn**2, 0.0))
                 pat = _airy(k * (0.5 * len1) * qt)
             else:
                 area = len1 * len2
-                pat = _sinc(0.5 * k * len1 * _dot(q, t1)) * _sinc(0.5 * k * len2 * _dot(q, t2))
+                q1 = qx * t1[0] + qy * t1[1] + qz * t1[2]
+                q2 = qx * t2[0] + qy * t2[1] + qz * t2[2]
+                pat = _sinc(0.5 * k * len1 * q1) * _sinc(0.5 * k * len2 * q2)
             g = gamma * g_s * rho_s
             a_ff = g * area * obliq * pat / (_FOUR_PI * r1 * r2)
             a_m = abs(g) * self.wavelength_m / (_FOUR_PI * (r1 + r2))
