@@ -169,3 +169,28 @@ def test_candidates_feed_the_same_dp_and_give_the_candidates_range() -> None:
         est = tr.update_candidates(np.array(ranges), np.array(angles), np.array(amps), time_s=0.02 * t)
         assert est.range_m == pytest.approx(r_surface, abs=1e-12), t
     assert not tr.update_candidates(np.array([]), np.array([]), np.array([]), time_s=1.0).valid
+
+
+def test_static_start_skips_a_maximum_on_the_grid_edge() -> None:
+    """A strong echo just outside the window (the TX->RX leakage) leaves its lobe's tail, highest on the first
+    range cell; the start is the surface's interior peak, not that edge."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.06, 0.32, 53))
+    j = np.arange(53)
+    p = (3.0 * np.exp(-0.5 * ((j + 4) / 6.0) ** 2) + np.exp(-0.5 * ((j - 40) / 3.0) ** 2))[None, :]
+    assert int(np.argmax(p)) == 0  # the plain argmax is the edge
+    tr = PhysicsTracker(grid, MountGeometry(0.30, 0.04), init_frames=3, refine=None)
+    ests = [tr.update(Spectrum(p, grid, None, t, 0.02 * t)) for t in range(10)]
+    assert all(e.bin[1] == 40 for e in ests)
+
+
+def test_inside_container_excludes_ranges_beyond_the_bottom() -> None:
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.20, 0.34, 57))  # bottom at 0.30 m, table ring at 0.33 m
+    j_table = int(np.argmin(np.abs(grid.ranges_m - 0.33)))
+    j_surf = int(np.argmin(np.abs(grid.ranges_m - 0.27)))
+    j = np.arange(57)
+    p = (4.0 * np.exp(-0.5 * ((j - j_table) / 2.0) ** 2) + np.exp(-0.5 * ((j - j_surf) / 2.0) ** 2))[None, :]
+    geo = MountGeometry(0.30, 0.04, 0.10)
+    inside = PhysicsTracker(grid, geo, init_frames=2).update(Spectrum(p, grid, None))
+    outside = PhysicsTracker(grid, geo, init_frames=2, inside_container=False).update(Spectrum(p, grid, None))
+    assert inside.bin[1] == j_surf and inside.level_cm > 0
+    assert outside.bin[1] == j_table and outside.level_cm < 0
