@@ -223,6 +223,12 @@ class Scene:
     stream_rel: float = 0.08
     noise_std: float = 25.0
     roughness_loss_db: float = 1.3  # while pouring
+    #: low-loss liquid (oil): relative permittivity; the bottom then shows through at the apparent range
+    #: (H - level) + sqrt(eps) * level with amplitude gamma_bottom * (1 - gamma_liquid^2). None: opaque (water)
+    liquid_eps_r: float | None = None
+    dc_offset_counts: complex = 0j  # receiver DC offset added to every sample
+    iq_gain_ratio: float = 1.0  # Q-branch gain relative to I (IQ imbalance)
+    iq_phase_error_deg: float = 0.0  # Q-branch phase error
 
 
 @dataclass
@@ -289,12 +295,16 @@ def scene_scatterers(
     r_s = h - level_m
     if level_m <= 1e-4:
         out.append(Scatterer(h, mirror(scene.gamma_bottom, h)))
-    else:
+    elif scene.liquid_eps_r is not None:
+        r_b = r_s + math.sqrt(scene.liquid_eps_r) * level_m
+        a_b = mirror(scene.gamma_bottom, h) * (1.0 - scene.gamma_liquid**2)
+        out.append(Scatterer(r_b, a_b, 0.0, (math.sqrt(scene.liquid_eps_r) - 1.0) * rate_m_per_s))
+    if level_m > 1e-4:
         loss = 10 ** (-scene.roughness_loss_db / 20) if pouring else 1.0
         jitter = rng.normal(1.0, 0.05) if pouring else 1.0
         # the surface's range falls as the level rises (range rate = -level rate)
         out.append(Scatterer(r_s, mirror(scene.gamma_liquid, r_s) * loss * jitter, 0.0, -rate_m_per_s))
-    a_ref = mirror(scene.gamma_liquid, h)
+    a_ref = mirror(0.69, h)  # water's surface echo at the empty-container range: the clutter reference
     d_rim = h - scene.container_height_m
     x0 = scene.lateral_offset_m
     for x in (x0 - scene.container_radius_m, x0 + scene.container_radius_m):
@@ -347,7 +357,11 @@ def write_capture(
             if pouring[kk] and pour_idx.size > 1:
                 frac = (kk - pour_idx[0]) / (pour_idx[-1] - pour_idx[0])
             sc = scene_scatterers(wf, scene, lvl_m, rate, bool(pouring[kk]), frac, rng)
-            i, q = to_int16(beat_frame(wf, sc), scene.noise_std, rng)
+            x = beat_frame(wf, sc) + scene.dc_offset_counts
+            if scene.iq_gain_ratio != 1.0 or scene.iq_phase_error_deg:
+                phi = math.radians(scene.iq_phase_error_deg)
+                x = x.real + 1j * scene.iq_gain_ratio * (x.imag * math.cos(phi) + x.real * math.sin(phi))
+            i, q = to_int16(x, scene.noise_std, rng)
             data = dca1000_bytes(i, q, wf.sample_swap)
             if k < n:
                 p = np.mean(i.astype(np.float64) ** 2 + q.astype(np.float64) ** 2, axis=(0, 2))

@@ -14,6 +14,10 @@ the real fixture frame, noise 25 counts):
 - ``pour-6db-14deg``: same, interferer +6 dB at 14 deg (known failure, xfail).
 - ``leakage-4000``: static 3.5 cm with the leakage at 4000 counts (~+5.5 dB over the surface), exact
   contract (no --container-height).
+- ``pour-leakage-8000``: the 0 dB pour with the leakage at 8000 counts (~+11 dB over the surface; known
+  failure, xfail).
+- ``oil-pour``: the pour without interferer, oil (|Gamma| 0.23, eps_r 2.5): the bottom shows through at
+  the apparent range (H - level) + 1.58 level, 4 dB stronger than the surface (known failure, xfail).
 
 The bounds asserted are the measured numbers with margin (see the report for the exact values); the table of
 every registered tracker is printed by ``test_every_tracker_table`` (``pytest -s``).
@@ -22,6 +26,7 @@ every registered tracker is printed by ``test_every_tracker_table`` (``pytest -s
 from __future__ import annotations
 
 import math
+import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -45,6 +50,8 @@ CAPTURES = {
     "pour-6db-25deg": (_pour, synth.Scene(interferer_db=6.0, interferer_angle_rad=math.radians(25.0))),
     "pour-6db-14deg": (_pour, synth.Scene(interferer_db=6.0)),
     "leakage-4000": (lambda: (np.full(30, 3.5), np.zeros(30, dtype=int)), synth.Scene(leakage_counts=4000.0)),
+    "pour-leakage-8000": (_pour, synth.Scene(interferer_db=0.0, leakage_counts=8000.0)),
+    "oil-pour": (_pour, synth.Scene(interferer_db=None, gamma_liquid=0.23, liquid_eps_r=2.5)),
 }
 
 
@@ -61,7 +68,7 @@ class _Runs:
             build, scene = CAPTURES[name]
             level, pouring = build()
             d = self.root / name
-            synth.write_capture(d, CFG_TEXT, level, pouring, scene, seed=sorted(CAPTURES).index(name) + 21)
+            synth.write_capture(d, CFG_TEXT, level, pouring, scene, seed=zlib.crc32(name.encode()))
             self.dirs[name] = d
         return self.dirs[name]
 
@@ -155,7 +162,7 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="physics tracker follows a +6 dB interferer at 14 deg as its range crosses the surface's, then "
-    "the table ring beyond the bottom (median error 3.4 cm, p95 8.9 cm while pouring; it locks again 0.4 s "
+    "the table ring beyond the bottom (median error ~3.3 cm, p95 8.9 cm while pouring; it locks again <0.5 s "
     "after the pour); see report",
 )
 def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
@@ -188,6 +195,35 @@ def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
     s = _stats(level, truth, np.ones(truth.size, dtype=bool))
     print(f"leakage 4000 counts, exact contract: physics {_fmt(s)}")
     assert s["median"] < 0.5
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="exact contract, leakage +11 dB over the surface: after the pour the min-cost path migrates to the "
+    "6 cm edge cell of the range window (inside the leakage's Hann main lobe; level reads 24.0 cm = H - 6 cm): "
+    "static median error 1.6 cm, p95 17 cm; see report",
+)
+def test_static_after_pour_with_strong_leakage(runs: _Runs) -> None:
+    level, truth, pouring = runs.one("pour-leakage-8000")
+    s = _stats(level, truth, synth.settled_static(pouring))
+    print(f"pour with leakage 8000 counts: static {_fmt(s)}")
+    assert s["p95"] < 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="oil: the bottom seen through the liquid lies beyond the range window once the level rises, and its "
+    "main-lobe tail on the window's far edge cell (0.3227 m) wins over the 4 dB weaker surface: level reads "
+    "-2.27 cm after the pour (static median error 9.3 cm); see report",
+)
+def test_oil_pour(runs: _Runs) -> None:
+    level, truth, pouring = runs.one("oil-pour")
+    s_static = _stats(level, truth, synth.settled_static(pouring))
+    s_pour = _stats(level, truth, pouring == 1)
+    print(f"oil pour: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
+    assert s_static["median"] < 1.0 and s_pour["median"] < 1.0
 
 
 def test_strong_leakage_with_container_height_is_fine(runs: _Runs) -> None:
