@@ -258,55 +258,47 @@ class AdcSynthesis:
             np.asarray(echoes.velocity_m_per_s, dtype=np.float64),
         )
 
-    def _rx_terms(self, tau: np.ndarray, amp: np.ndarray, ux: np.ndarray, v: np.ndarray | None) -> np.ndarray:
-        """Per path and receiver at chirp 0: complex64 [M, P, K] (``v`` None: static paths)."""
-        tau = tau[:, None]  # [P, 1]
+    def _beat(self, tau: np.ndarray, amp: np.ndarray, ux: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`beat` on arrays: delays [P] s, amplitudes [P], direction cosines along the array [P],
+        velocities [P] m/s. The static paths are put first (each group keeps its order and is summed in it):
+        they are summed once over RX and broadcast over chirps, the moving ones chirp by chirp."""
+        n_chirps, n_rx, _ = self.shape
+        moving = v != 0.0
+        n_moving = int(np.count_nonzero(moving))
+        n_static = v.shape[0] - n_moving
+        if n_moving and n_static:
+            order = np.concatenate((np.flatnonzero(~moving), np.flatnonzero(moving)))
+            tau, amp, ux, v = tau[order], amp[order], ux[order], v[order]
+        tau2 = tau[:, None]  # [P, 1]
         # chirp 0, RX0: the residual video phase and the motion within the chirp
-        cyc = self.freqs_hz * tau - (0.5 * self.slope_hz_per_s) * tau**2
-        if v is not None:
+        cyc = self.freqs_hz * tau2 - (0.5 * self.slope_hz_per_s) * tau2**2
+        if n_moving:
             cyc += ((2.0 / C_M_PER_S) * v)[:, None] * self.fk_tk
         base = _cis(cyc)
         base *= amp.astype(np.complex64)[:, None]  # [P, K]
         step_m = _cis_small(self._fk32, (-(self.rx_spacing_m / C_M_PER_S) * ux[:, None]))  # [P, K], < 1 cycle
-        n_rx = self.shape[1]
         right = np.empty((n_rx,) + base.shape, dtype=np.complex64)  # [M, P, K]
         right[0] = base
         for m in range(1, n_rx):
             np.multiply(right[m - 1], step_m, out=right[m])
-        return right
-
-    def _beat(self, tau: np.ndarray, amp: np.ndarray, ux: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """:meth:`beat` on arrays: delays [P] s, amplitudes [P], direction cosines along the array [P],
-        velocities [P] m/s. Static and moving paths are computed apart, each group summed in path order."""
-        n_chirps = self.shape[0]
-        moving = v != 0.0
-        n_moving = int(np.count_nonzero(moving))
-        has_static = n_moving < v.shape[0]
-        if has_static:
-            if n_moving:
-                st = ~moving
-                static = self._rx_terms(tau[st], amp[st], ux[st], None)
-                tau, amp, ux, v = tau[moving], amp[moving], ux[moving], v[moving]
-            else:
-                static = self._rx_terms(tau, amp, ux, None)
-            out = np.empty(self.shape, dtype=np.complex64)
-            out[:] = static.sum(axis=1)  # [M, K] broadcast over chirps
+        out = np.empty(self.shape, dtype=np.complex64)
+        if n_static:
+            out[:] = right[:, :n_static].sum(axis=1)  # [M, K] broadcast over chirps
             if n_moving == 0:
                 return out
-        right = self._rx_terms(tau, amp, ux, v)  # [M, Pm, K]
-        step_c = _cis(self.freqs_hz * ((2.0 * self.chirp_period_s / C_M_PER_S) * v)[:, None])  # [Pm, K], any size
-        acc = np.empty(self.shape, dtype=np.complex64)  # [C, M, K], summed over paths in order
+        right = right[:, n_static:]  # [M, Pm, K]
+        acc = out if n_static == 0 else np.empty(self.shape, dtype=np.complex64)  # [C, M, K], path order
         acc[0] = right.sum(axis=1)  # chirp 0: the chirp step to the power 0 is exactly 1
         if n_chirps > 1:
+            step_c = _cis(self.freqs_hz * ((2.0 * self.chirp_period_s / C_M_PER_S) * v[n_static:])[:, None])
             left = np.empty((n_chirps - 1, 1) + step_c.shape, dtype=np.complex64)  # chirps 1.., [C-1, 1, Pm, K]
             left[0, 0] = step_c
             for c in range(1, n_chirps - 1):
                 np.multiply(left[c - 1, 0], step_c, out=left[c, 0])
             np.multiply(left, right[None]).sum(axis=2, out=acc[1:])
-        if has_static:
+        if n_static:
             out += acc
-            return out
-        return acc
+        return out
 
     def signal(self, echoes: Echoes) -> np.ndarray:
         """Noise-free, unquantized signal of ``echoes`` in ADC counts (patterns, HPF, TX power and scaling
