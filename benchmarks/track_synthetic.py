@@ -41,6 +41,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "physics no refinement": ("physics", {"refine": None}),
     "physics refine=ml": ("physics", {"refine": "ml"}),
     "physics + monotone": ("physics", {"monotone": True}),
+    "physics + level filter": ("physics", {"level_filter": True}),
     "peak": ("peak", {}),
     "smooth": ("smooth", {}),
     "kalman": ("kalman", {}),

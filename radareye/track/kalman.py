@@ -26,6 +26,68 @@ from radareye.track.base import Tracker, range_m_from_level, spectrum_usable
 from radareye.track.refine import RangeRefiner
 
 
+class RangeFilter:
+    """The same constant-velocity Kalman filter with gating, on a scalar range, in plain Python floats (a few
+    microseconds per update): used by :class:`radareye.track.physics.PhysicsTracker` (``level_filter``) to
+    smooth the refined range of the cell its path selects.
+
+    Args: as :class:`KalmanTracker` (``meas_std_m``, ``accel_std_m_per_s2``, ``gate_chi2``, ``max_misses``).
+    """
+
+    def __init__(
+        self,
+        meas_std_m: float = 0.002,
+        accel_std_m_per_s2: float = 0.5,
+        gate_chi2: float = 9.0,
+        max_misses: int = 10,
+    ) -> None:
+        self.r_var = float(meas_std_m) ** 2
+        self.q_acc = float(accel_std_m_per_s2) ** 2
+        self.gate_chi2 = float(gate_chi2)
+        self.max_misses = int(max_misses)
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = math.nan  # range [m]
+        self.v = 0.0  # range rate [m/s]
+        self.p00 = self.p01 = self.p11 = 0.0
+        self.t = math.nan
+        self.misses = 0
+
+    def _init(self, z: float, t: float) -> None:
+        self.x, self.v, self.t, self.misses = z, 0.0, t, 0
+        self.p00, self.p01, self.p11 = self.r_var, 0.0, 0.05**2
+
+    def update(self, z: float, t: float, default_dt_s: float = 0.02) -> tuple[float, bool]:
+        """Measurement ``z`` [m] at time ``t`` [s] -> (filtered range [m], whether z passed the gate)."""
+        if not math.isfinite(self.x):
+            self._init(z, t)
+            return z, True
+        dt = t - self.t if math.isfinite(self.t) else default_dt_s
+        if not (math.isfinite(dt) and dt > 0):
+            dt = default_dt_s
+        q = self.q_acc
+        x = self.x + dt * self.v
+        p00 = self.p00 + 2 * dt * self.p01 + dt * dt * self.p11 + q * dt**4 / 4
+        p01 = self.p01 + dt * self.p11 + q * dt**3 / 2
+        p11 = self.p11 + q * dt * dt
+        s = p00 + self.r_var
+        nu = z - x
+        passed = nu * nu / s <= self.gate_chi2
+        v = self.v
+        if passed:
+            k0, k1 = p00 / s, p01 / s
+            x, v = x + k0 * nu, v + k1 * nu
+            p00, p01, p11 = p00 - k0 * p00, p01 - k0 * p01, p11 - k1 * p01
+            self.misses = 0
+        else:
+            self.misses += 1
+        self.x, self.v, self.p00, self.p01, self.p11, self.t = x, v, p00, p01, p11, t
+        if self.misses >= self.max_misses:
+            self._init(z, t)
+        return self.x, passed
+
+
 class KalmanTracker(Tracker):
     """Constant-velocity Kalman filter on the argmax range with chi-square gating (module docstring).
 

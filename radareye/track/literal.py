@@ -22,6 +22,7 @@ from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import Tracker, container_range_mask, opening_mask, spectrum_usable
+from radareye.track.kalman import RangeFilter
 from radareye.track.physics import penalty_weights
 from radareye.track.refine import RangeRefiner
 
@@ -127,6 +128,7 @@ class LiteralPhysicsTracker(Tracker):
         opening_window: bool = True,
         inside_container: bool = True,
         refine: str | None = "parabolic",
+        level_filter: bool = False,
         history: int = 0,
         frame_period_s: float = 0.02,
         penalty_unit: str = "resolution",
@@ -153,6 +155,7 @@ class LiteralPhysicsTracker(Tracker):
         if inside_container:
             self.mask &= container_range_mask(grid, geometry)
         self.refiner = RangeRefiner(refine, grid, geometry)
+        self.level_filter = RangeFilter() if level_filter else None
         self.frame_period_s = frame_period_s
         self.reset(None)
 
@@ -175,6 +178,8 @@ class LiteralPhysicsTracker(Tracker):
     def reset(self, initial: LevelEstimate | None = None) -> None:
         n_a, n_r = self.grid.shape
         self.refiner.reset()
+        if self.level_filter is not None:
+            self.level_filter.reset()
         self._bps: list[list[list[tuple[int, int]]]] = []  # per slot: [i'][j'] -> source cell
         self._updates: list[object] = []  # per update: slot number, "init" or None
         self._last_t = math.nan
@@ -236,7 +241,8 @@ class LiteralPhysicsTracker(Tracker):
             if self._init_n >= self.init_frames:
                 self._pin(best)
                 self._last_t = t
-            return self._estimate(best[0], best[1], self.refiner.refine(spectrum, *best), p[best[0]][best[1]])
+            r = self._filtered(self.refiner.refine(spectrum, *best), t)
+            return self._estimate(best[0], best[1], r, p[best[0]][best[1]])
         dt = t - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
         if not (math.isfinite(dt) and dt > 0):
             dt = self.frame_period_s
@@ -268,7 +274,12 @@ class LiteralPhysicsTracker(Tracker):
         self._bps.append(bp)
         self._updates.append(len(self._bps) - 1)
         self._e, self._prev, self._last_t = e_new, p, t
-        return self._estimate(bi, bj, self.refiner.refine(spectrum, bi, bj), p[bi][bj])
+        return self._estimate(bi, bj, self._filtered(self.refiner.refine(spectrum, bi, bj), t), p[bi][bj])
+
+    def _filtered(self, range_m: float, time_s: float) -> float:
+        if self.level_filter is None:
+            return range_m
+        return self.level_filter.update(range_m, time_s, self.frame_period_s)[0]
 
     def path(self) -> np.ndarray:
         n_a, n_r = self.grid.shape

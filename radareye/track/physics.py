@@ -63,6 +63,12 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
   bottom (the table around the container) or above the rim are unreachable
   (:func:`radareye.track.base.container_range_mask`, 1 cm margin).
 - ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
+- ``level_filter`` (default off): the path chooses *which* echo is the surface; its refined range is then
+  smoothed by a gated constant-velocity Kalman filter (:class:`radareye.track.kalman.RangeFilter`: 2 mm
+  measurement noise, 0.5 m/s^2 process, 3-sigma gate, re-initialized after 10 gated frames), which rejects
+  the single-frame pulls of the stream and ripple that the spectrum's peak suffers. Off by default: while an
+  interferer overlaps the surface the gate holds a prediction that can drift by centimetres until it
+  re-initializes (synthetic 30 cm/s crossing: 3.2 cm after the crossing, against 0.01 cm without the filter).
 
 What each adds (``python -m benchmarks.track_synthetic``, seed 0; |error| max over 140 frames): in a 0.3 s
 burst of a 3x stronger echo 11 cm above the surface the rate bound is what keeps lock (0.20 cm with it,
@@ -91,6 +97,7 @@ from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import Tracker, container_range_mask, opening_mask
+from radareye.track.kalman import RangeFilter
 from radareye.track.refine import RangeRefiner
 
 #: dtype of the DP arrays: float32 halves the memory traffic; E is shifted to min 0 every update, so its
@@ -313,6 +320,8 @@ class PhysicsTracker(Tracker):
         inside_container: restrict the path to ranges between the bottom and the rim
             (:func:`radareye.track.base.container_range_mask`).
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
+        level_filter: smooth the refined range of the path's cell with a gated constant-velocity Kalman
+            filter (:class:`radareye.track.kalman.RangeFilter`).
         history: back-pointer slots kept for :meth:`path` (ring buffer).
         frame_period_s: time between updates used for the rate bound when spectra carry no usable time.
         penalty_unit, range_resolution_m, angle_resolution_rad: what one unit of |di|, |dj| is
@@ -336,6 +345,7 @@ class PhysicsTracker(Tracker):
         opening_window: bool = True,
         inside_container: bool = True,
         refine: str | None = "parabolic",
+        level_filter: bool = False,
         history: int = 4096,
         frame_period_s: float = 0.02,
         penalty_unit: str = "resolution",
@@ -360,6 +370,7 @@ class PhysicsTracker(Tracker):
         self.inside_container = bool(inside_container)
         self.refine = refine
         self.refiner = RangeRefiner(refine, grid, geometry)
+        self.level_filter = RangeFilter() if level_filter else None
         self.history = int(history)
         self.frame_period_s = float(frame_period_s)
         n_a, n_r = grid.shape
@@ -418,6 +429,8 @@ class PhysicsTracker(Tracker):
         self._init_cell: int | None = None
         self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self.refiner.reset()
+        if self.level_filter is not None:
+            self.level_filter.reset()
         start = self._initial_cell(initial)
         if start is not None:
             self._seed(self._nearest_allowed(start))
@@ -462,7 +475,12 @@ class PhysicsTracker(Tracker):
             return LevelEstimate.none()
         cell, conf = self._advance(p, spectrum.time_s)
         i, j = divmod(cell, self._n_r)
-        return self._estimate(i, j, self.refiner.refine(spectrum, i, j), conf)
+        return self._estimate(i, j, self._filtered(self.refiner.refine(spectrum, i, j), spectrum.time_s), conf)
+
+    def _filtered(self, range_m: float, time_s: float) -> float:
+        if self.level_filter is None:
+            return range_m
+        return self.level_filter.update(range_m, float(time_s), self.frame_period_s)[0]
 
     def update_candidates(
         self,
@@ -491,7 +509,7 @@ class PhysicsTracker(Tracker):
         r_cell = float(self.grid.ranges_m[j])
         k = int(np.argmin(np.abs(ranges_m - r_cell)))
         r = float(ranges_m[k]) if abs(ranges_m[k] - r_cell) <= spread_m else r_cell
-        return self._estimate(i, j, r, conf)
+        return self._estimate(i, j, self._filtered(r, time_s), conf)
 
     def _advance(self, p: np.ndarray, time_s: float) -> tuple[int, float]:
         """Consume a normalized spectrum; returns (flat cell of the estimate, confidence)."""
