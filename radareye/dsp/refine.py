@@ -352,3 +352,207 @@ def monte_carlo_range_std(
             }
         )
     return rows
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Finite circular mirror: the specular point and its physical-optics edge ring, fitted as one tied pair
+# ---------------------------------------------------------------------------------------------------------
+
+_DISC_ORDER = 12  # Taylor order of the matched filter's envelope in the range offset (|phase| < 1 rad: < 1e-10)
+_DISC_RING = 32  # azimuth samples of the edge ring (periodic trapezoid: exact far beyond J_32 of the array term)
+_DISC_RING_QUANTUM_M = 2e-5  # ring factors are cached on this range grid (F changes ~0.3 % per mm of range)
+_disc_cache: dict[tuple[int, bytes], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_ring_cache: dict[tuple, np.ndarray] = {}
+
+
+def _disc_kernels(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(f_mean, V [K, P+1], powers) for the Taylor expansion exp(-j 4 pi fc_k d / c) = sum_p V[k, p] d^p."""
+    key = (f.shape[0], f.tobytes())
+    hit = _disc_cache.get(key)
+    if hit is not None:
+        return hit
+    fbar = np.array(f.mean())
+    w = -4.0 * np.pi * (f - fbar) / C_M_PER_S
+    p = np.arange(_DISC_ORDER + 1)
+    fact = np.array([math.factorial(int(i)) for i in p], dtype=np.float64)
+    v = (1j * w[:, None]) ** p[None, :] / fact[None, :]
+    out = (fbar, v.astype(np.complex128), p.astype(np.float64))
+    if len(_disc_cache) > 16:
+        _disc_cache.clear()
+    _disc_cache[key] = out
+    return out
+
+
+def _ring_factor_cached(
+    f: np.ndarray, n_rx: int, spacing_m: float, range_m: float, radius_m: float, lateral_offset_m: float
+) -> np.ndarray:
+    q = round(range_m / _DISC_RING_QUANTUM_M)
+    key = (f.shape[0], float(f[0]), float(f[-1]), n_rx, spacing_m, q, radius_m, lateral_offset_m)
+    hit = _ring_cache.get(key)
+    if hit is None:
+        if len(_ring_cache) > 512:
+            _ring_cache.clear()
+        hit = disc_ring_factor(f, n_rx, spacing_m, q * _DISC_RING_QUANTUM_M, radius_m, lateral_offset_m)
+        _ring_cache[key] = hit
+    return hit
+
+
+def disc_ring_factor(
+    freqs_hz: np.ndarray,
+    n_rx: int,
+    spacing_m: float,
+    range_m: float,
+    radius_m: float,
+    lateral_offset_m: float = 0.0,
+) -> np.ndarray:
+    """Per-antenna, per-frequency factor F[m, k] of the physical-optics edge ring of a disc of radius
+    ``radius_m`` whose centre is ``range_m`` below element 0 along the normal, relative to one path at
+    R_edge = sqrt(range^2 + radius^2 + offset^2) with amplitude weight range^2 / R_edge^2 of the mirror's.
+
+    The ring is the mean over azimuth phi of paths to the boundary points (``_DISC_RING`` samples), each
+    with weight h^2 / R_b(phi)^2 (the PO ring amplitude h / (2 R_b^2) over the mirror's 1 / (2 h)), delay
+    2 R_b(phi) and the array phase exp(-j 2 pi f_k x_m u_x(phi) / c) of element m at x_m = m d along the
+    array (u_x the direction cosine of the boundary point). ``lateral_offset_m``: element 0's distance from
+    the disc axis along the array. On axis F[m, k] = J0(2 pi f_k m d a / (c R_edge)): the ring's spread in
+    angle across the aperture, which is what separates the ring from the mirror when their amplitudes are
+    both free (see :func:`refine_range_disc`). complex128 [n_rx, K].
+    """
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    phi = 2.0 * np.pi * (np.arange(_DISC_RING) + 0.5) / _DISC_RING
+    h = float(range_m)
+    a = float(radius_m)
+    dx = float(lateral_offset_m)
+    bx = a * np.cos(phi) - dx  # boundary point relative to element 0 (x along the array)
+    by = a * np.sin(phi)
+    rb = np.sqrt(h * h + bx * bx + by * by)
+    re = math.sqrt(h * h + a * a + dx * dx)
+    w = (re * re) / (rb * rb) / _DISC_RING  # weight relative to h^2 / R_edge^2
+    xm = np.arange(n_rx, dtype=np.float64) * float(spacing_m)
+    # cycles: 2 f (R_b - R_edge) / c - f x_m u_x / c, u_x = bx / R_b
+    cyc = (2.0 * (rb - re))[None, None, :] - xm[:, None, None] * (bx / rb)[None, None, :]
+    ph = np.exp(2j * np.pi * f[None, :, None] * cyc / C_M_PER_S)  # [M, K, ring]
+    return ph @ w.astype(np.complex128)
+
+
+def refine_range_disc(
+    x: np.ndarray,
+    freqs_hz: np.ndarray,
+    coarse_range_m: float,
+    radius_m: float,
+    spacing_m: float | None = None,
+    angle_rad: float = 0.0,
+    search_m: float = 0.008,
+    lateral_offset_m: float = 0.0,
+    n_grid: int = 17,
+) -> tuple[float, dict[str, float | complex]]:
+    """Range [m] of the specular point of a finite circular mirror (a liquid surface in a round container)
+    seen on axis: the maximum-likelihood fit of the physically tied pair
+
+        x[m, k] = A s_k(R) + B F[m, k] s_k(R_edge(R)) + noise,   s_k(R) = exp(+j 4 pi f_k R / c),
+
+    R_edge = sqrt(R^2 + a^2 + offset^2) the edge ring (:func:`disc_ring_factor` F), A and B free complex
+    amplitudes shared by the antennas (linear least squares), R the one nonlinear parameter. Physical
+    optics gives B / A = -R^2 / R_edge^2 (about -0.97); it is left free, so a wrong reflection strength of
+    the rim region, the antenna pattern at the ring's angle, or the wall/surface corner (same delay) do not
+    bias R. Why that is identifiable: R_edge - R is 2.7-3.5 mm, a fifteenth of a range bin, so on one
+    antenna s(R) and s(R_edge) span nearly the same plane for every R nearby (free per-antenna amplitudes
+    give a bound of 3-35 mm at 30 dB); the ring's angular spread makes its weight differ across the aperture
+    (F ~ J0: 1, 0.93, 0.73, 0.45 on the four RX at R = 0.23 m), which pins R within 10-20 % of the
+    single-echo bound. It therefore needs RX channels of matched gain and phase (calibrated hardware).
+
+    A single-echo estimator measures the pair's centroid instead: mm-scale errors (see the tests).
+
+    Search: J(R) = z^H G^-1 z (the power of x projected on the two columns) on ``n_grid`` points over
+    ``coarse_range_m`` +/- ``search_m``, then parabolic steps to the maximum. The matched filter is a
+    Taylor series of the envelope in the range offset, so every J evaluation is a few small polynomial
+    products (the carrier phase cancels in J); one K-point derotation and one [M+1, K] x [K, 13] product
+    per frame.
+
+    Args:
+        x: complex [rx, samples] (or [samples], one antenna: then F = 1, and R is weakly determined) chirp-
+            combined received vector, device convention of :mod:`radareye.dsp.beamform`.
+        freqs_hz: float [samples] RF frequency of each sample (``cfg.freqs_hz``).
+        coarse_range_m: starting one-way range [m] (a single-echo estimate of the pair is fine).
+        radius_m: the container's inner radius a [m] (``MountGeometry.container_radius_m``).
+        spacing_m: RX spacing d [m] (default lambda/2 at the mean frequency).
+        angle_rad: direction of the mirror echo: its wideband array phase is removed first.
+        search_m: half-width of the search around the coarse range [m].
+        lateral_offset_m: element 0's distance from the container axis along the array [m].
+        n_grid: points of the coarse search.
+    Returns:
+        (range_m, info): info holds ``amp_mirror`` A, ``amp_edge`` B (complex, ADC units per sample),
+        ``ratio`` B/A, ``power_fraction`` (the share of ||x||^2 the pair explains) and ``edge_range_m``.
+    """
+    x = _as_2d(x)
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    if x.shape[1] != f.shape[0]:
+        raise RadarEyeError(f"refine_range_disc: x has {x.shape[1]} samples, freqs_hz {f.shape[0]}")
+    if not (radius_m > 0.0 and math.isfinite(radius_m)):
+        raise RadarEyeError(f"refine_range_disc: radius_m must be positive, got {radius_m}")
+    if not (coarse_range_m > 0.0 and math.isfinite(coarse_range_m)):
+        raise RadarEyeError(f"refine_range_disc: coarse_range_m must be positive, got {coarse_range_m}")
+    m_rx = x.shape[0]
+    d = C_M_PER_S / float(f.mean()) / 2.0 if spacing_m is None else float(spacing_m)
+    if angle_rad != 0.0:
+        x = derotate_angle(x, f, angle_rad, d)
+    fbar, v, pw = _disc_kernels(f)
+    fbar = float(fbar)
+    r0 = float(coarse_range_m)
+    a2 = float(radius_m) ** 2 + float(lateral_offset_m) ** 2
+    xd = x.astype(np.complex128) * np.exp(-4j * np.pi * f * r0 / C_M_PER_S)[None, :]  # [M, K] about r0
+
+    def setup(r_ring: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+        fr = _ring_factor_cached(f, m_rx, d, r_ring, float(radius_m), float(lateral_offset_m))  # [M, K]
+        y = np.vstack([xd.sum(axis=0), np.einsum("mk,mk->k", fr.conj(), xd)])  # [2, K]: c1^H, c2^H per k
+        mu = y @ v  # [2, P+1] Taylor coefficients of z1(delta), z2(delta) (envelopes)
+        wk = fr.sum(axis=0)  # c1^H c2 weight per k
+        nu = (wk.conj() @ v).conj()  # g(D) envelope: sum_k w_k exp(+j 4 pi fc_k D / c)
+        return mu, nu, float(m_rx * f.shape[0]), float(np.sum(np.abs(fr) ** 2))
+
+    n_p = v.shape[1]
+
+    def cost(delta: np.ndarray, mu, nu, n1: float, n2: float):
+        n = delta.shape[0]
+        rr = r0 + delta
+        de = np.sqrt(rr * rr + a2) - r0
+        t = np.vander(np.concatenate([delta, de, de - delta]), n_p, increasing=True)  # [3n, P+1]
+        z1 = t[:n] @ mu[0]
+        z2 = t[n : 2 * n] @ mu[1]
+        g = t[2 * n :] @ nu
+        det = n1 * n2 - (g.real * g.real + g.imag * g.imag)
+        num = n2 * np.abs(z1) ** 2 + n1 * np.abs(z2) ** 2 - 2.0 * np.real(np.conj(z1) * g * z2)
+        return num / det, z1, z2, g, det
+
+    def maximize(mu, nu, n1, n2, lo: float, hi: float, n: int) -> float:
+        grid = np.linspace(lo, hi, n)
+        j = cost(grid, mu, nu, n1, n2)[0]
+        i = min(max(int(np.argmax(j)), 1), n - 2)
+        off = parabolic_offset(float(j[i - 1]), float(j[i]), float(j[i + 1]))
+        return float(grid[i] + off * (grid[1] - grid[0]))
+
+    mu, nu, n1, n2 = setup(r0)
+    delta = maximize(mu, nu, n1, n2, -search_m, search_m, n_grid)
+    # the ring factor depends weakly on the range (its angle a / R_edge): recompute it there and polish
+    mu, nu, n1, n2 = setup(r0 + delta)
+    span = 2.0 * search_m / (n_grid - 1)
+    delta = maximize(mu, nu, n1, n2, delta - 0.5 * span, delta + 0.5 * span, 3)
+    delta = maximize(mu, nu, n1, n2, delta - 0.1 * span, delta + 0.1 * span, 3)
+    j, z1, z2, g, det = cost(np.array([delta]), mu, nu, n1, n2)
+    z1c, z2c, gc, detc = complex(z1[0]), complex(z2[0]), complex(g[0]), float(det[0])
+    # amplitudes: G^-1 z with G = [[n1, g], [g*, n2]] (envelope frame: carrier phases restored below)
+    amp_a = (n2 * z1c - gc * z2c) / detc
+    amp_b = (n1 * z2c - np.conj(gc) * z1c) / detc
+    r = r0 + delta
+    re = math.sqrt(r * r + a2)
+    # the envelope frame drops each column's carrier phase exp(-j 4 pi fbar offset / c): restore it
+    amp_a *= np.exp(-4j * np.pi * fbar * delta / C_M_PER_S)
+    amp_b *= np.exp(-4j * np.pi * fbar * (re - r0) / C_M_PER_S)
+    energy = float(np.sum(np.abs(x) ** 2))
+    info: dict[str, float | complex] = {
+        "amp_mirror": complex(amp_a),
+        "amp_edge": complex(amp_b),
+        "ratio": complex(amp_b / amp_a) if amp_a != 0 else complex(math.nan),
+        "power_fraction": float(j[0]) / energy if energy > 0 else math.nan,
+        "edge_range_m": re,
+    }
+    return r, info

@@ -12,6 +12,11 @@ Methods (``refine=`` option of the trackers):
   frequencies: :meth:`RangeRefiner.set_waveform` (the pipeline calls it). Tens of microseconds.
 - ``"phase"``: :class:`radareye.dsp.refine.PhaseRangeTracker`: inter-frame phase anchored by the ML range,
   valid while the surface moves less than lambda/4 per frame (stateful; reset with the tracker).
+- ``"disc"``: :func:`radareye.dsp.refine.refine_range_disc`: the surface of a round container is a finite
+  mirror, i.e. the specular point and its physical-optics edge ring ~3 mm further (one bin is 42 mm); the
+  pair is fitted with the ring tied to the geometry (``geometry.container_radius_m``,
+  ``geometry.lateral_offset_m``) and both amplitudes free, instead of the pair's centroid the single-echo
+  methods measure. Needs the waveform like zoom/ml.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ from radareye.dsp import geometry as _geo
 from radareye.dsp import refine as _dsp
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 
-REFINE_METHODS = (None, "parabolic", "zoom", "ml", "phase")
+REFINE_METHODS = (None, "parabolic", "zoom", "ml", "phase", "disc")
 
 
 class RangeRefiner:
@@ -96,6 +101,15 @@ class RangeRefiner:
         if self.method == "phase":
             assert self._phase is not None
             r = self._phase.update(x, coarse)
+        elif self.method == "disc":
+            r, _ = _dsp.refine_range_disc(
+                x,
+                self.freqs_hz,
+                coarse,
+                self.geometry.container_radius_m,
+                spacing_m=self.spacing_m,
+                lateral_offset_m=self.geometry.lateral_offset_m,
+            )
         else:
             r = _dsp.refine_range(x, self.freqs_hz, coarse, method=self.method)
         # A refinement that ran off (noise at low SNR) must not move the estimate out of the tracked cell's lobe.
