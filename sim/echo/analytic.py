@@ -168,7 +168,7 @@ class _Paths:
     def __init__(self) -> None:
         self._len: list[float] = []  # round-trip path length [m]
         self._amp: list[complex] = []
-        self._pt: list = []  # world point the path arrives from, 3 floats
+        self._pt: list[float] = []  # world points the paths arrive from, x, y, z flattened
         self._vel: list[float] = []
         self.label: list[str] = []
 
@@ -180,7 +180,7 @@ class _Paths:
         """One path (scalars; ``point`` three floats)."""
         self._len.append(length_m)
         self._amp.append(amp)
-        self._pt.append(point)
+        self._pt.extend(point)
         self._vel.append(vel)
         self.label.append(label)
 
@@ -192,7 +192,7 @@ class _Paths:
             return
         self._len.extend(length_m.tolist())
         self._amp.extend(np.broadcast_to(np.asarray(amp, dtype=np.complex128), (k,)).tolist())
-        self._pt.extend(np.broadcast_to(np.asarray(point, dtype=np.float64), (k, 3)).tolist())
+        self._pt.extend(np.broadcast_to(np.asarray(point, dtype=np.float64), (k, 3)).ravel().tolist())
         self._vel.extend(np.broadcast_to(np.asarray(vel, dtype=np.float64), (k,)).tolist())
         self.label.extend([label] * k)
 
@@ -794,7 +794,7 @@ class AnalyticSynthesizer:
             return Echoes.concat([])
         amp = np.array(paths._amp, dtype=np.complex128)
         length = np.array(paths._len, dtype=np.float64)
-        point = np.array(paths._pt, dtype=np.float64)
+        point = np.array(paths._pt, dtype=np.float64).reshape(-1, 3)
         vel = np.array(paths._vel, dtype=np.float64)
         label = np.array(paths.label, dtype=object)
         keep = np.abs(amp) > self.min_amplitude
