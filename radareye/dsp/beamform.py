@@ -40,7 +40,7 @@ import numpy as np
 
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S
-from radareye.dsp.geometry import LEAKAGE_RANGE_M, container_range_window_m, opening_angle_window_rad
+from radareye.dsp.geometry import container_range_window_m, leakage_exclusion_m, opening_angle_window_rad
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.errors import RadarEyeError
 from radareye.frame import RadarFrame
@@ -113,7 +113,7 @@ def default_grid(
     n_angle: int = 16,
     n_range: int = 64,
     range_margin_m: float = 0.02,
-    leakage_range_m: float = LEAKAGE_RANGE_M,
+    leakage_range_m: float | None = None,
 ) -> AoaTofGrid:
     """The default region of interest for ``geometry``: ranges from the rim to the farthest bottom corner
     (plus ``range_margin_m`` each side, never nearer than ``leakage_range_m`` so the TX->RX leakage / LOS
@@ -122,7 +122,12 @@ def default_grid(
     With the defaults (16 x 64) a 30 cm mount over a 10 cm deep cup samples range every ~2.3 mm (about
     1/18 of the 4.16 cm range bin), fine enough for the trackers' peak picking before sub-bin refinement.
     ``cfg`` is accepted so that the window can be checked against the waveform's unambiguous range.
+    ``leakage_range_m`` None: two range bins beyond the TX->RX leakage echo
+    (:func:`radareye.dsp.geometry.leakage_exclusion_m`), which matters when the container height is unknown
+    and the window would otherwise start inside the leakage's main lobe.
     """
+    if leakage_range_m is None:
+        leakage_range_m = leakage_exclusion_m(cfg.range_resolution_m, geometry.radar_height_m)
     r_win = container_range_window_m(geometry, range_margin_m, leakage_range_m)
     if r_win[1] > cfg.max_range_m:
         raise RadarEyeError(

@@ -29,6 +29,24 @@ from radareye.estimate import LevelEstimate
 #: leakage and antenna coupling of the IWR6843 sit within a few centimetres.
 LEAKAGE_RANGE_M: float = 0.06
 
+#: One-way range of the TX->RX leakage echo itself [m] (a few centimetres on the IWR6843 ISK).
+LEAKAGE_ECHO_RANGE_M: float = 0.03
+
+
+def leakage_exclusion_m(range_resolution_m: float, radar_height_m: float | None = None) -> float:
+    """Nearest range [m] the default grid may start at for a waveform with ``range_resolution_m``.
+
+    The leakage echo at :data:`LEAKAGE_ECHO_RANGE_M` is a sinc in range whose main lobe spans one range bin
+    either side: the grid starts two bins beyond it (never nearer than :data:`LEAKAGE_RANGE_M`), so a
+    strong leakage cannot sit on the grid's first cells. When that would leave less than a quarter of
+    ``radar_height_m``, the fixed :data:`LEAKAGE_RANGE_M` is used (a very short mount).
+    """
+    leak = max(LEAKAGE_RANGE_M, LEAKAGE_ECHO_RANGE_M + 2.0 * float(range_resolution_m))
+    if radar_height_m is not None and leak > 0.75 * float(radar_height_m):
+        return LEAKAGE_RANGE_M
+    return leak
+
+
 #: Widest angle from boresight the default grid ever covers [rad] (the antenna's useful field of view).
 MAX_ANGLE_RAD: float = math.radians(60.0)
 
