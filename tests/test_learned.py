@@ -100,3 +100,29 @@ def test_mismatched_grid_and_waveform_refused(tmp_path: Path) -> None:
 
 def test_parameter_count_documented() -> None:
     assert 70_000 < parameter_count(build_model(8, 16, 64)) < 80_000
+
+
+def test_covering_grid_is_resampled_onto_the_model_grid(tmp_path: Path) -> None:
+    import torch
+
+    path = tmp_path / "m.pt"
+    model = build_model(2, *GRID.shape)
+    save_model(path, model, _meta())
+    wide = AoaTofGrid(np.linspace(-0.4, 0.4, 11), np.linspace(0.15, 0.32, 40))
+    tracker = LearnedTracker(wide, GEOM, model_path=path)
+    rng = np.random.default_rng(3)
+    spectra = rng.random((3, *wide.shape)).astype(np.float32)
+    est = [tracker.update(Spectrum(s, wide, np.zeros((4, 8), np.complex64))) for s in spectra]
+
+    # independent resampling: separable linear interpolation with np.interp along each axis
+    def resample(p: np.ndarray) -> np.ndarray:
+        rows = np.stack([np.interp(GRID.ranges_m, wide.ranges_m, row) for row in p])
+        cols = np.stack([np.interp(GRID.angles_rad, wide.angles_rad, col) for col in rows.T]).T
+        return normalize_spectrum(cols)
+
+    x = history_windows(np.stack([resample(s) for s in spectra]), 2)
+    with torch.no_grad():
+        expect = model(torch.from_numpy(x)).numpy()
+    got = [(e.range_m - GRID.ranges_m[0]) / (GRID.ranges_m[-1] - GRID.ranges_m[0]) for e in est]
+    np.testing.assert_allclose(got, expect, rtol=1e-4, atol=1e-5)
+    assert all(0 <= e.bin[1] < wide.shape[1] for e in est)

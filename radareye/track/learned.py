@@ -216,20 +216,57 @@ def load_model(path: str | Path) -> tuple[Any, ModelMeta]:
     return model, meta
 
 
-def check_compatible(meta: ModelMeta, grid: AoaTofGrid, waveform: dict[str, Any] | None, path: str) -> None:
-    """Refuse a model trained for another grid or waveform, naming what differs."""
-    if meta.grid_shape != grid.shape or not (
-        np.allclose(meta.angles_rad, grid.angles_rad, atol=1e-9)
-        and np.allclose(meta.ranges_m, grid.ranges_m, atol=1e-9)
-    ):
-        raise ModelMismatchError(
-            f"{path}: model was trained for a {meta.grid_shape[0]} x {meta.grid_shape[1]} grid over "
-            f"{meta.ranges_m[0]:.4f}..{meta.ranges_m[-1]:.4f} m; this pipeline uses {grid.shape[0]} x "
-            f"{grid.shape[1]} over {grid.ranges_m[0]:.4f}..{grid.ranges_m[-1]:.4f} m (retrain for this set-up)"
-        )
+def _interp_matrix(x_out: np.ndarray, x_in: np.ndarray) -> np.ndarray:
+    """Linear-interpolation matrix W [len(x_out), len(x_in)]: W @ y(x_in) ~ y(x_out) (x_in ascending)."""
+    x_in = np.asarray(x_in, dtype=np.float64)
+    x_out = np.asarray(x_out, dtype=np.float64)
+    w = np.zeros((x_out.shape[0], x_in.shape[0]), dtype=np.float32)
+    if x_in.shape[0] == 1:
+        w[:, 0] = 1.0
+        return w
+    j = np.clip(np.searchsorted(x_in, x_out, side="right") - 1, 0, x_in.shape[0] - 2)
+    t = (x_out - x_in[j]) / (x_in[j + 1] - x_in[j])
+    w[np.arange(x_out.shape[0]), j] = 1.0 - t
+    w[np.arange(x_out.shape[0]), j + 1] = t
+    return w
+
+
+def check_compatible(
+    meta: ModelMeta, grid: AoaTofGrid, waveform: dict[str, Any] | None, path: str
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Refuse a model trained for another waveform, or for a region the grid does not cover.
+
+    Returns None when ``grid`` is the model's own grid, else the interpolation matrices (angles, ranges)
+    that resample a spectrum on ``grid`` onto the model's grid: a grid that covers the model's region
+    (e.g. a wider range window for the same mount) is accepted, anything else is refused naming both.
+    """
     if waveform is not None and meta.waveform and waveform != meta.waveform:
         diff = {k: (meta.waveform.get(k), waveform.get(k)) for k in waveform if meta.waveform.get(k) != waveform.get(k)}
         raise ModelMismatchError(f"{path}: model was trained for another waveform (trained vs now: {diff})")
+    m_a, m_r = np.asarray(meta.angles_rad), np.asarray(meta.ranges_m)
+    if (
+        meta.grid_shape == grid.shape
+        and np.allclose(m_a, grid.angles_rad, atol=1e-9)
+        and np.allclose(m_r, grid.ranges_m, atol=1e-9)
+    ):
+        return None
+    tol = 1e-9
+    covers = (
+        grid.ranges_m[0] <= m_r[0] + tol
+        and grid.ranges_m[-1] >= m_r[-1] - tol
+        and grid.angles_rad[0] <= m_a[0] + tol
+        and grid.angles_rad[-1] >= m_a[-1] - tol
+    )
+    if not covers:
+        raise ModelMismatchError(
+            f"{path}: model was trained for a {meta.grid_shape[0]} x {meta.grid_shape[1]} grid over "
+            f"{m_r[0]:.4f}..{m_r[-1]:.4f} m, {np.degrees(m_a[0]):.1f}..{np.degrees(m_a[-1]):.1f} deg; this "
+            f"pipeline's grid {grid.shape[0]} x {grid.shape[1]} over "
+            f"{grid.ranges_m[0]:.4f}..{grid.ranges_m[-1]:.4f} m, "
+            f"{np.degrees(grid.angles_rad[0]):.1f}..{np.degrees(grid.angles_rad[-1]):.1f} deg does not cover it "
+            "(another set-up: retrain with `radareye train-learned`)"
+        )
+    return _interp_matrix(m_a, grid.angles_rad), _interp_matrix(m_r, grid.ranges_m)
 
 
 class LearnedTracker(Tracker):
@@ -238,6 +275,9 @@ class LearnedTracker(Tracker):
     Options:
         model_path: the saved model (default ``$RADAREYE_LEARNED_MODEL`` or ``models/learned.pt``).
         config: the RadarConfig of the spectra; when given, the model's waveform fingerprint must match.
+
+    A pipeline grid that covers the model's region (same mount, wider window) is resampled onto the model's
+    grid; one that does not is refused (:func:`check_compatible`).
 
     ``confidence`` is 1 - |2 * output - 1| clipped near the grid's ends (an output pinned at a window edge
     is the network saying "not in range"). Frames whose spectrum is unusable give NaN and are not added to
@@ -255,7 +295,9 @@ class LearnedTracker(Tracker):
         self._torch = torch
         path = Path(model_path or os.environ.get("RADAREYE_LEARNED_MODEL", "models/learned.pt"))
         self.model, self.meta = load_model(path)
-        check_compatible(self.meta, grid, waveform_fingerprint(config) if config is not None else None, str(path))
+        self._resample = check_compatible(
+            self.meta, grid, waveform_fingerprint(config) if config is not None else None, str(path)
+        )
         self.history = self.meta.history
         self._buf: deque[np.ndarray] = deque(maxlen=self.history)
 
@@ -268,14 +310,18 @@ class LearnedTracker(Tracker):
         if not spectrum_usable(power):
             self._bins.append((-1, -1))
             return LevelEstimate.none()
-        p = normalize_spectrum(power)
+        if self._resample is not None:  # a covering grid: linear interpolation onto the model's grid
+            w_a, w_r = self._resample
+            p = normalize_spectrum(w_a @ np.asarray(power, dtype=np.float32) @ w_r.T)
+        else:
+            p = normalize_spectrum(power)
         self._buf.append(p)
         while len(self._buf) < self.history:
             self._buf.appendleft(self._buf[0])
         x = np.stack(self._buf)[None]
         with self._torch.no_grad():
             out = float(self.model(self._torch.from_numpy(x))[0])
-        range_m = float(target_to_range(out, self.grid.ranges_m))
+        range_m = float(target_to_range(out, np.asarray(self.meta.ranges_m)))
         j = int(np.argmin(np.abs(self.grid.ranges_m - range_m)))
         i = int(np.argmax(power[:, j]))
         self._bins.append((i, j))
