@@ -119,11 +119,6 @@ def test_quantized_frame_is_the_rounded_clipped_float_frame():
     assert np.std(noise.imag) == pytest.approx(sigma, rel=0.06)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known: the near-specular facet path is placed at the foot point mirrored about the face centre "
-    "(foot_rel sign in AnalyticSynthesizer._facet_mono); fixing it changes frames, left to the echo owner",
-)
 def test_near_specular_facet_path_arrives_from_the_foot_of_the_perpendicular():
     cfg = default_config()
     syn = AnalyticSynthesizer(cfg, double_bounce=False)

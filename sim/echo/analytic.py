@@ -485,9 +485,8 @@ class AnalyticSynthesizer:
         dx, dy, dz = r0[0] - c[0], r0[1] - c[1], r0[2] - c[2]
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         cos_t = min(max(h / r, 0.0), 1.0)
-        # -(foot - centre), in the facet plane: the sign the layout has always had (see the xfail test in
-        # tests/test_echo_speed_equivalence.py: the near-specular point is mirrored about the centre)
-        fx, fy, fz = -dx + h * nrm[0], -dy + h * nrm[1], -dz + h * nrm[2]
+        # foot of the perpendicular from the radar, relative to the centre: (r0 - h n) - c, in the facet plane
+        fx, fy, fz = dx - h * nrm[0], dy - h * nrm[1], dz - h * nrm[2]
         xf = fx * t1[0] + fy * t1[1] + fz * t1[2]
         yf = fx * t2[0] + fy * t2[1] + fz * t2[2]
         if math.hypot(xf, yf) < 0.5 * h:
