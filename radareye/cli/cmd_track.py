@@ -195,6 +195,20 @@ def _measured_tracker(args: argparse.Namespace, cfg: Any, geometry: Any, options
     return MeasuredTracker(stage, make_tracker(args.tracker, grid, geometry, **options)), grid
 
 
+class _RangeOnlyPipeline:
+    """Stands in for :class:`radareye.pipeline.Pipeline` on sources whose frames carry a range profile
+    instead of raw ADC (``range_only = True``, e.g. ``iwr6843-tlv``): the source's own range-only estimate."""
+
+    def __init__(self, source: Any, geometry: Any) -> None:
+        self.source = source
+        self.geometry = geometry
+        self.cfg = source.config
+
+    def process(self, frame: Any) -> Any:
+        h = self.geometry.radar_height_m
+        return self.source.level_estimate(frame, h, max_range_m=h + 0.02)
+
+
 def _fmt_level(level_cm: float) -> str:
     return f"{level_cm:.4f}" if math.isfinite(level_cm) else ""
 
@@ -208,30 +222,39 @@ def run_track(args: argparse.Namespace) -> int:
     try:
         geometry, geo_from = mount_geometry(args, source)
         options = dict(args.tracker_option)
-        try:
-            tracker: Any = args.tracker
-            grid = None
-            if args.measure:
-                tracker, grid = _measured_tracker(args, source.config, geometry, options)
-                options = {}
-            pipe = Pipeline(
-                source.config,
-                geometry,
-                tracker=tracker,
-                clutter=args.clutter,
-                tracker_options=options,
-                window=args.window,
-                grid=grid,
-            )
-        except TypeError as exc:
-            raise RadarEyeError(f"--tracker-option: {exc}") from None
-        if not args.quiet:
-            print(
-                f"radareye track: source {args.source}, tracker {args.tracker}"
-                f"{' after measurement stage ' + args.measure if args.measure else ''}, grid {pipe.grid.shape} "
-                f"[angle, range], radar height {geometry.radar_height_m:.4f} m ({geo_from})",
-                file=sys.stderr,
-            )
+        if getattr(source, "range_only", False):  # e.g. iwr6843-tlv: range profiles, no raw ADC
+            pipe = _RangeOnlyPipeline(source, geometry)
+            if not args.quiet:
+                print(
+                    f"radareye track: source {args.source} gives range profiles only: range-only estimate "
+                    "(bin-level accuracy, no angle selection, no tracker)",
+                    file=sys.stderr,
+                )
+        else:
+            try:
+                tracker: Any = args.tracker
+                grid = None
+                if args.measure:
+                    tracker, grid = _measured_tracker(args, source.config, geometry, options)
+                    options = {}
+                pipe = Pipeline(
+                    source.config,
+                    geometry,
+                    tracker=tracker,
+                    clutter=args.clutter,
+                    tracker_options=options,
+                    window=args.window,
+                    grid=grid,
+                )
+            except TypeError as exc:
+                raise RadarEyeError(f"--tracker-option: {exc}") from None
+            if not args.quiet:
+                print(
+                    f"radareye track: source {args.source}, tracker {args.tracker}"
+                    f"{' after measurement stage ' + args.measure if args.measure else ''}, grid {pipe.grid.shape} "
+                    f"[angle, range], radar height {geometry.radar_height_m:.4f} m ({geo_from})",
+                    file=sys.stderr,
+                )
         out: TextIO
         if args.output:
             Path(args.output).parent.mkdir(parents=True, exist_ok=True)
