@@ -280,6 +280,11 @@ register_stage(
 )
 register_stage("phase", "radareye.measure.peak:PhaseStage", "zoom DFT + inter-frame phase refinement")
 register_stage(
+    "disc",
+    "radareye.measure.disc:DiscStage",
+    "argmax + ML start + the finite-mirror pair (specular point + PO edge ring) fitted with free amplitudes",
+)
+register_stage(
     "esprit",
     "radareye.measure.esprit:EspritStage",
     "ESPRIT on the band-limited samples + least squares with the learned static clutter in the model",
