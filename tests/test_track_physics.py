@@ -28,6 +28,7 @@ def _spectra(grid: AoaTofGrid, n: int, seed: int) -> list[Spectrum]:
 
 OPTION_SETS = [
     {},
+    {"edge_tails": False},
     {"monotone": True},
     {"max_flow_ml_per_s": None, "opening_window": False},
     {"init_frames": 0, "q": 3},
@@ -67,7 +68,15 @@ def test_literal_equals_brute_force_enumeration(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
     grid = _grid(2, 3)
     powers = [rng.random(grid.shape) for _ in range(4)]
-    opts = dict(q=3, normalize="none", init_frames=0, max_flow_ml_per_s=None, opening_window=False, refine=None)
+    opts = dict(
+        q=3,
+        normalize="none",
+        init_frames=0,
+        max_flow_ml_per_s=None,
+        opening_window=False,
+        refine=None,
+        edge_tails=False,  # the enumeration scores the raw powers
+    )
     lit = LiteralPhysicsTracker(grid, GEO, penalty_unit="cell", **opts)
     fast = PhysicsTracker(grid, GEO, penalty_unit="cell", **opts)
     for t, p in enumerate(powers):
@@ -194,3 +203,21 @@ def test_inside_container_excludes_ranges_beyond_the_bottom() -> None:
     outside = PhysicsTracker(grid, geo, init_frames=2, inside_container=False).update(Spectrum(p, grid, None))
     assert inside.bin[1] == j_surf and inside.level_cm > 0
     assert outside.bin[1] == j_table and outside.level_cm < 0
+
+
+def test_edge_tails_keep_the_path_off_a_slope_into_the_window_edge() -> None:
+    """After the pour a strong echo just outside the window (leakage) makes its tail the highest cells; the
+    path, pulled there without the option, stays on the surface's interior peak with it."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.06, 0.32, 53))
+    j = np.arange(53)
+    surface = np.exp(-0.5 * ((j - 40) / 3.0) ** 2)
+    leak = 4.0 * np.exp(-0.5 * ((j + 3) / 6.0) ** 2)
+    geo = MountGeometry(0.30, 0.04)
+    opts = dict(init_frames=0, max_flow_ml_per_s=None, refine=None)
+    on, off = PhysicsTracker(grid, geo, **opts), PhysicsTracker(grid, geo, edge_tails=False, **opts)
+    for t in range(200):
+        p = (surface + leak * min(1.0, t / 50.0))[None, :]  # the leakage grows (e.g. the receiver warms up)
+        s = Spectrum(p, grid, None, t, 0.02 * t)
+        e_on, e_off = on.update(s), off.update(s)
+    assert e_on.bin[1] == 40
+    assert e_off.bin[1] < 10

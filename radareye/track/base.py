@@ -228,6 +228,7 @@ register_tracker(
     inside_container=False,
     refine=None,
     level_filter=False,
+    edge_tails=False,
 )
 register_tracker("peak", "radareye.track.peak:PeakTracker", "argmax of each spectrum (paper's peak detection)")
 register_tracker("smooth", "radareye.track.smooth:SmoothTracker", "average of the top-5 peaks over 5 frames")

@@ -129,6 +129,7 @@ class LiteralPhysicsTracker(Tracker):
         inside_container: bool = True,
         refine: str | None = "parabolic",
         level_filter: bool = False,
+        edge_tails: bool = True,
         history: int = 0,
         frame_period_s: float = 0.02,
         penalty_unit: str = "resolution",
@@ -151,6 +152,7 @@ class LiteralPhysicsTracker(Tracker):
             self.max_rate_m_per_s = max_flow_ml_per_s * 1e-6 / area + rate_margin_cm_per_s / 100.0
         self.monotone, self.slosh_cells = monotone, slosh_cells
         self.opening_window = opening_window
+        self.edge_tails = edge_tails
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
         if inside_container:
             self.mask &= container_range_mask(grid, geometry)
@@ -213,13 +215,25 @@ class LiteralPhysicsTracker(Tracker):
         if not spectrum_usable(power):
             self._updates.append(None)
             return LevelEstimate.none()
+        usable = [[bool(self.mask[i, j]) for j in range(n_r)] for i in range(n_a)]
+        if self.edge_tails and n_r >= 3:
+            env = [max(float(power[i, j]) for i in range(n_a)) for j in range(n_r)]
+            k = 0  # leading descent of the range envelope: env[0] > env[1] > ... > env[k]
+            while k < n_r - 1 and env[k + 1] < env[k]:
+                k += 1
+            m = 0  # trailing ascent into the last cell
+            while m < n_r - 1 and env[n_r - 2 - m] < env[n_r - 1 - m]:
+                m += 1
+            if (k or m) and k + m < n_r:
+                usable = [[usable[i][j] and k <= j < n_r - m for j in range(n_r)] for i in range(n_a)]
+        p = [[float(power[i, j]) if usable[i][j] else 0.0 for j in range(n_r)] for i in range(n_a)]
         if self.normalize == "max":
-            peak = max(float(power[i, j]) for i in range(n_a) for j in range(n_r) if self.mask[i, j])
+            peak = max(max(row) for row in p)
             if not peak > 0:
                 self._updates.append(None)
                 return LevelEstimate.none()
-            p = [[float(power[i, j]) / peak for j in range(n_r)] for i in range(n_a)]
-        else:
+            p = [[v / peak for v in row] for row in p]
+        elif usable == [[bool(self.mask[i, j]) for j in range(n_r)] for i in range(n_a)]:
             p = [[float(power[i, j]) for j in range(n_r)] for i in range(n_a)]
         t = float(spectrum.time_s)
         if self._e is None:

@@ -63,6 +63,10 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
   bottom (the table around the container) or above the rim are unreachable
   (:func:`radareye.track.base.container_range_mask`, 1 cm margin).
 - ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
+- ``edge_tails`` (default on): cells on a monotone slope of the range envelope running into the grid's first
+  or last range cell (:func:`edge_tails`) are the main-lobe tail of an echo outside the window (the TX->RX
+  leakage before the nearest range, the table or the bottom seen through oil beyond the farthest): they get
+  P = 0 in the cost and the normalization, so the path cannot be pulled onto the window's edge.
 - ``level_filter`` (default off): the path chooses *which* echo is the surface; its refined range is then
   smoothed by a gated constant-velocity Kalman filter (:class:`radareye.track.kalman.RangeFilter`: 2 mm
   measurement noise, 0.5 m/s^2 process, 3-sigma gate, re-initialized after 10 gated frames), which rejects
@@ -286,6 +290,29 @@ def candidates_to_power(
     return out
 
 
+def edge_tails(power: np.ndarray) -> tuple[int, int]:
+    """Range cells at either end of the grid that lie on a monotone slope running into the edge.
+
+    On the range envelope e[j] = max over angle of P[:, j]: if e[0] > e[1] > ... > e[k] (e[k+1] >= e[k]),
+    cells 0..k-1 are the main-lobe tail of an echo nearer than the window (the TX->RX leakage); if e rises
+    into the last cell over m steps, the last m cells are the tail of an echo beyond it (the table, the bottom
+    seen through oil). Such cells cannot hold the surface, which lies inside the window and makes its own
+    local maximum.
+
+    Returns:
+        (k, m): the number of tail cells at the near and at the far end.
+    """
+    env = np.asarray(power).max(axis=0)
+    n = env.shape[0]
+    if n < 3:
+        return 0, 0
+    not_down = env[1:] >= env[:-1]
+    not_up = (env[:-1] >= env[1:])[::-1]
+    k = int(not_down.argmax()) if not_down.any() else n - 1
+    m = int(not_up.argmax()) if not_up.any() else n - 1
+    return k, m
+
+
 def strongest_interior_peak(power: np.ndarray, mask: np.ndarray) -> int:
     """Flat index of the strongest cell of ``power`` [n_a, n_r] that is a local maximum along range strictly
     inside the grid (P[j-1] < P[j] >= P[j+1], 0 < j < n_r - 1) and allowed by ``mask``; the plain masked argmax
@@ -320,6 +347,8 @@ class PhysicsTracker(Tracker):
         inside_container: restrict the path to ranges between the bottom and the rim
             (:func:`radareye.track.base.container_range_mask`).
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
+        edge_tails: give no reward to cells on a monotone slope into the grid's first or last range cell
+            (:func:`edge_tails`).
         level_filter: smooth the refined range of the path's cell with a gated constant-velocity Kalman
             filter (:class:`radareye.track.kalman.RangeFilter`).
         history: back-pointer slots kept for :meth:`path` (ring buffer).
@@ -346,6 +375,7 @@ class PhysicsTracker(Tracker):
         inside_container: bool = True,
         refine: str | None = "parabolic",
         level_filter: bool = False,
+        edge_tails: bool = True,
         history: int = 4096,
         frame_period_s: float = 0.02,
         penalty_unit: str = "resolution",
@@ -368,6 +398,7 @@ class PhysicsTracker(Tracker):
         self.slosh_cells = int(slosh_cells)
         self.opening_window = bool(opening_window)
         self.inside_container = bool(inside_container)
+        self.edge_tails = bool(edge_tails)
         self.refine = refine
         self.refiner = RangeRefiner(refine, grid, geometry)
         self.level_filter = RangeFilter() if level_filter else None
@@ -459,12 +490,23 @@ class PhysicsTracker(Tracker):
     def _normalized(self, power: np.ndarray) -> np.ndarray | None:
         # P = |a^H r| >= 0, so the maximum over the usable cells is the maximum of P * mask01; NaN and inf
         # anywhere propagate into it (inf * 0 = NaN), so the same reduction checks that the spectrum is usable.
-        peak = float(np.multiply(power, self._mask01).max())
+        weights = self._mask01
+        if self.edge_tails:
+            near, far = edge_tails(power)
+            if (near or far) and near + far < self._n_r:
+                weights = weights.copy()
+                weights[:, :near] = 0.0
+                if far:
+                    weights[:, self._n_r - far :] = 0.0
+        p = np.multiply(power, weights, dtype=DP_DTYPE)
+        peak = float(p.max())
         if not (math.isfinite(peak) and peak > 0.0):
             return None
         if self.normalize == "max":
-            return np.multiply(power, DP_DTYPE(1.0 / peak), dtype=DP_DTYPE)
-        return np.asarray(power, dtype=DP_DTYPE)
+            p *= DP_DTYPE(1.0 / peak)
+        elif weights is self._mask01:
+            return np.asarray(power, dtype=DP_DTYPE)
+        return p
 
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One spectrum -> the end of the current best path, refined; NaN for an unusable spectrum."""
