@@ -24,7 +24,8 @@ def check_source(source: object, max_frames: int = 5) -> list[RadarFrame]:
 
     Checks: a :class:`RadarConfig` ``config``; frames are :class:`RadarFrame` with complex64 ``adc`` of shape
     ``config.frame_shape`` [chirps, rx, samples], finite values, strictly increasing indices, non-decreasing
-    finite times, integer ``lost_bytes`` >= 0; ``close()`` can be called twice; the context-manager protocol.
+    finite times, integer ``lost_bytes`` >= 0 (sources with ``range_only = True`` yield frames with a finite 1-D
+    ``range_profile_db`` instead of ``adc``); ``close()`` can be called twice; the context-manager protocol.
     """
     name = type(source).__name__
     cfg = getattr(source, "config", None)
@@ -33,20 +34,25 @@ def check_source(source: object, max_frames: int = 5) -> list[RadarFrame]:
     for attr in ("__iter__", "close", "__enter__", "__exit__"):
         if not callable(getattr(source, attr, None)):
             raise SourceConformanceError(f"{name} has no {attr}()")
+    range_only = bool(getattr(source, "range_only", False))
     frames: list[RadarFrame] = []
     for frame in source:  # type: ignore[attr-defined]
         where = f"{name} frame #{len(frames)}"
-        if not isinstance(frame, RadarFrame):
+        if range_only:  # frames carry a range profile (float [bins]) instead of raw ADC
+            prof = getattr(frame, "range_profile_db", None)
+            if not isinstance(prof, np.ndarray) or prof.ndim != 1 or not np.isfinite(prof).all():
+                raise SourceConformanceError(f"{where}: range-only frame needs a finite 1-D range_profile_db")
+        elif not isinstance(frame, RadarFrame):
             raise SourceConformanceError(f"{where} is {type(frame).__name__}, not RadarFrame")
-        if not isinstance(frame.adc, np.ndarray) or frame.adc.dtype != np.complex64:
+        elif not isinstance(frame.adc, np.ndarray) or frame.adc.dtype != np.complex64:
             raise SourceConformanceError(
                 f"{where}: adc must be a complex64 ndarray, got {getattr(frame.adc, 'dtype', None)}"
             )
-        if frame.adc.shape != cfg.frame_shape:
+        elif frame.adc.shape != cfg.frame_shape:
             raise SourceConformanceError(
                 f"{where}: adc shape {frame.adc.shape} != config frame_shape {cfg.frame_shape}"
             )
-        if not np.isfinite(frame.adc).all():
+        elif not np.isfinite(frame.adc).all():
             raise SourceConformanceError(f"{where}: adc holds NaN or inf")
         if not isinstance(frame.lost_bytes, int | np.integer) or frame.lost_bytes < 0:
             raise SourceConformanceError(f"{where}: lost_bytes must be an int >= 0, got {frame.lost_bytes!r}")
