@@ -161,8 +161,9 @@ def _geometry(scenario: Any, over: dict[str, Any]) -> Any:
     if target is not None:
         fields["container_height_m"] = float(target.inner_height_m)
     if radar is not None:
-        fields["lateral_offset_m"] = float(math.hypot(radar.offset_x_m, radar.offset_y_m))
-        fields["tilt_rad"] = math.radians(radar.tilt_deg)
+        from sim.source import array_plane_mount
+
+        fields.update(array_plane_mount(radar))
     fields.update(over)
     return MountGeometry(**fields)
 

@@ -33,6 +33,18 @@ DEFAULT_SCENARIO = "pour-basic-v1"
 SYNTH_STREAM = 0x5EED
 
 
+def array_plane_mount(radar: Any) -> dict[str, float]:
+    """The mount fields of :class:`radareye.dsp.types.MountGeometry` for a scenario's radar pose.
+
+    The pipeline's geometry lives in the array plane (radar x, along the RX line = world x, and the
+    boresight): ``lateral_offset_m`` is signed, the container axis relative to the radar along +x, i.e.
+    ``-offset_x_m`` (the radar sits at the target + offset). The scenario's ``tilt_deg`` turns the boresight
+    about the radar's x axis, out of the array plane: a 1-D array does not see it in angle, so the in-plane
+    ``tilt_rad`` is 0 (the specular surface path still runs vertically; its range is unchanged).
+    """
+    return {"lateral_offset_m": -float(radar.offset_x_m), "tilt_rad": 0.0}
+
+
 class SimSource:
     """Simulated frames of a scenario (see the module docstring).
 
@@ -84,8 +96,7 @@ class SimSource:
             "radar_height_m": self.radar_height_m,
             "container_radius_m": self.container_radius_m,
             "container_height_m": float(self.scenario.target.inner_height_m),
-            "lateral_offset_m": float(math.hypot(r.offset_x_m, r.offset_y_m)),
-            "tilt_rad": math.radians(r.tilt_deg),
+            **array_plane_mount(r),
             "scenario": self.scenario.id,
             "seed": self.seed,
             "synth": synth,
