@@ -444,6 +444,8 @@ def refine_range_disc(
     search_m: float = 0.008,
     lateral_offset_m: float = 0.0,
     n_grid: int = 17,
+    clutter_ranges_m: np.ndarray | list[float] | None = None,
+    n_extra: int = 0,
 ) -> tuple[float, dict[str, float | complex]]:
     """Range [m] of the specular point of a finite circular mirror (a liquid surface in a round container)
     seen on axis: the maximum-likelihood fit of the physically tied pair
@@ -479,9 +481,14 @@ def refine_range_disc(
         search_m: half-width of the search around the coarse range [m].
         lateral_offset_m: element 0's distance from the container axis along the array [m].
         n_grid: points of the coarse search.
+        clutter_ranges_m: float [Q] one-way ranges [m] of static echoes inside the lobe (rim, table, bottom:
+            from the geometry or learned before the pour), each a column with a free complex amplitude per
+            antenna (any angular structure), projected out of the model, not subtracted from the data. A
+            clutter range within a few mm of the surface makes the model nearly singular: leave it out then.
     Returns:
         (range_m, info): info holds ``amp_mirror`` A, ``amp_edge`` B (complex, ADC units per sample),
-        ``ratio`` B/A, ``power_fraction`` (the share of ||x||^2 the pair explains) and ``edge_range_m``.
+        ``ratio`` B/A, ``power_fraction`` (the share of ||x||^2 the pair explains beyond the clutter columns),
+        ``edge_range_m`` and ``n_clutter`` (clutter columns used).
     """
     x = _as_2d(x)
     f = np.asarray(freqs_hz, dtype=np.float64)
@@ -501,17 +508,31 @@ def refine_range_disc(
     a2 = float(radius_m) ** 2 + float(lateral_offset_m) ** 2
     xd = x.astype(np.complex128) * np.exp(-4j * np.pi * f * r0 / C_M_PER_S)[None, :]  # [M, K] about r0
 
-    def setup(r_ring: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    n_p = v.shape[1]
+    qd = None
+    if clutter_ranges_m is not None and len(clutter_ranges_m):
+        rq = np.asarray(clutter_ranges_m, dtype=np.float64).reshape(-1)
+        if not np.isfinite(rq).all():
+            raise RadarEyeError(f"refine_range_disc: clutter_ranges_m must be finite, got {rq}")
+        cols = np.exp(4j * np.pi * f[:, None] * (rq[None, :] - r0) / C_M_PER_S)  # [K, Q], derotated frame
+        qd, _ = np.linalg.qr(cols)
+        xd = xd - (xd @ qd.conj()) @ qd.T  # the data outside the clutter's span (per antenna)
+    vc = v.conj()
+
+    def setup(r_ring: float) -> tuple:
         fr = _ring_factor_cached(f, m_rx, d, r_ring, float(radius_m), float(lateral_offset_m))  # [M, K]
         y = np.vstack([xd.sum(axis=0), np.einsum("mk,mk->k", fr.conj(), xd)])  # [2, K]: c1^H, c2^H per k
         mu = y @ v  # [2, P+1] Taylor coefficients of z1(delta), z2(delta) (envelopes)
         wk = fr.sum(axis=0)  # c1^H c2 weight per k
         nu = (wk.conj() @ v).conj()  # g(D) envelope: sum_k w_k exp(+j 4 pi fc_k D / c)
-        return mu, nu, float(m_rx * f.shape[0]), float(np.sum(np.abs(fr) ** 2))
+        t1 = t2 = None
+        if qd is not None:  # the columns' components inside the clutter span, as Taylor series
+            t1 = qd.conj().T @ vc  # [Q, P+1]
+            t2 = np.einsum("kq,mk,kp->mqp", qd.conj(), fr, vc)  # [M, Q, P+1]
+        return mu, nu, float(m_rx * f.shape[0]), float(np.sum(np.abs(fr) ** 2)), t1, t2
 
-    n_p = v.shape[1]
-
-    def cost(delta: np.ndarray, mu, nu, n1: float, n2: float):
+    def cost(delta: np.ndarray, model: tuple):
+        mu, nu, n1, n2, t1, t2 = model
         n = delta.shape[0]
         rr = r0 + delta
         de = np.sqrt(rr * rr + a2) - r0
@@ -519,26 +540,34 @@ def refine_range_disc(
         z1 = t[:n] @ mu[0]
         z2 = t[n : 2 * n] @ mu[1]
         g = t[2 * n :] @ nu
+        if t1 is not None:  # Gram of the two columns after projecting out the clutter (its amplitudes free)
+            q1 = t1 @ t[:n].T  # [Q, n]
+            q2 = t2 @ t[n : 2 * n].T  # [M, Q, n]
+            n1 = n1 - m_rx * np.sum(np.abs(q1) ** 2, axis=0)
+            n2 = n2 - np.sum(np.abs(q2) ** 2, axis=(0, 1))
+            g = g - np.einsum("qn,mqn->n", q1.conj(), q2)
         det = n1 * n2 - (g.real * g.real + g.imag * g.imag)
         num = n2 * np.abs(z1) ** 2 + n1 * np.abs(z2) ** 2 - 2.0 * np.real(np.conj(z1) * g * z2)
-        return num / det, z1, z2, g, det
+        return num / det, z1, z2, g, det, n1, n2
 
-    def maximize(mu, nu, n1, n2, lo: float, hi: float, n: int) -> float:
+    def maximize(model: tuple, lo: float, hi: float, n: int) -> float:
         grid = np.linspace(lo, hi, n)
-        j = cost(grid, mu, nu, n1, n2)[0]
+        j = cost(grid, model)[0]
         i = min(max(int(np.argmax(j)), 1), n - 2)
         off = parabolic_offset(float(j[i - 1]), float(j[i]), float(j[i + 1]))
         return float(grid[i] + off * (grid[1] - grid[0]))
 
-    mu, nu, n1, n2 = setup(r0)
-    delta = maximize(mu, nu, n1, n2, -search_m, search_m, n_grid)
+    model = setup(r0)
+    delta = maximize(model, -search_m, search_m, n_grid)
     # the ring factor depends weakly on the range (its angle a / R_edge): recompute it there and polish
-    mu, nu, n1, n2 = setup(r0 + delta)
+    model = setup(r0 + delta)
     span = 2.0 * search_m / (n_grid - 1)
-    delta = maximize(mu, nu, n1, n2, delta - 0.5 * span, delta + 0.5 * span, 3)
-    delta = maximize(mu, nu, n1, n2, delta - 0.1 * span, delta + 0.1 * span, 3)
-    j, z1, z2, g, det = cost(np.array([delta]), mu, nu, n1, n2)
+    delta = maximize(model, delta - 0.5 * span, delta + 0.5 * span, 3)
+    delta = maximize(model, delta - 0.1 * span, delta + 0.1 * span, 3)
+    j, z1, z2, g, det, n1a, n2a = cost(np.array([delta]), model)
     z1c, z2c, gc, detc = complex(z1[0]), complex(z2[0]), complex(g[0]), float(det[0])
+    n1 = float(np.broadcast_to(n1a, (1,))[0])
+    n2 = float(np.broadcast_to(n2a, (1,))[0])
     # amplitudes: G^-1 z with G = [[n1, g], [g*, n2]] (envelope frame: carrier phases restored below)
     amp_a = (n2 * z1c - gc * z2c) / detc
     amp_b = (n1 * z2c - np.conj(gc) * z1c) / detc
@@ -554,5 +583,46 @@ def refine_range_disc(
         "ratio": complex(amp_b / amp_a) if amp_a != 0 else complex(math.nan),
         "power_fraction": float(j[0]) / energy if energy > 0 else math.nan,
         "edge_range_m": re,
+        "n_clutter": 0 if qd is None else int(qd.shape[1]),
     }
+    if n_extra > 0:  # an unknown static echo in the lobe: the strongest peak of the residual becomes a column
+        f_step = abs(float(f[-1] - f[0])) / max(f.shape[0] - 1, 1)
+        bin_m = C_M_PER_S / (2.0 * f_step * f.shape[0])
+        known = [] if clutter_ranges_m is None else [float(q) for q in np.asarray(clutter_ranges_m).reshape(-1)]
+        res = x.astype(np.complex128) - amp_a * steer_pair_m(
+            f, m_rx, d, r, float(radius_m), float(lateral_offset_m), amp_b / amp_a
+        )
+        if known:
+            cols = np.exp(4j * np.pi * f[:, None] * np.asarray(known)[None, :] / C_M_PER_S)
+            qk, _ = np.linalg.qr(cols)
+            res = res - (res @ qk.conj()) @ qk.T
+        grid = r + np.arange(-3.0 * bin_m, 3.0 * bin_m, 0.05 * bin_m)
+        keep = np.abs(grid - r) > search_m
+        for q in known:
+            keep &= np.abs(grid - q) > 0.1 * bin_m
+        if keep.any():
+            prof = (np.abs(zoom_range_profile(res, f, grid[keep])) ** 2).sum(axis=0)
+            r_new = refine_range_ml(res, f, float(grid[keep][int(np.argmax(prof))]))
+            if math.isfinite(r_new) and abs(r_new - r) > 0.75 * search_m:
+                return refine_range_disc(
+                    x, f, r, radius_m, d, 0.0, search_m, lateral_offset_m, n_grid, [*known, r_new], n_extra - 1
+                )
     return r, info
+
+
+def steer_pair_m(
+    freqs_hz: np.ndarray,
+    n_rx: int,
+    spacing_m: float,
+    range_m: float,
+    radius_m: float,
+    lateral_offset_m: float = 0.0,
+    ratio: complex = -1.0,
+) -> np.ndarray:
+    """The finite-mirror pair of :func:`refine_range_disc` as a signal: s(R) + ratio * F * s(R_edge) on
+    ``n_rx`` antennas, complex128 [n_rx, K] (unit mirror amplitude, device sign convention)."""
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    re = math.sqrt(range_m**2 + radius_m**2 + lateral_offset_m**2)
+    fr = disc_ring_factor(f, n_rx, spacing_m, range_m, radius_m, lateral_offset_m)
+    s1 = np.exp(4j * np.pi * f * range_m / C_M_PER_S)[None, :]
+    return s1 + ratio * fr * np.exp(4j * np.pi * f * re / C_M_PER_S)[None, :]

@@ -16,7 +16,12 @@ Methods (``refine=`` option of the trackers):
   mirror, i.e. the specular point and its physical-optics edge ring ~3 mm further (one bin is 42 mm); the
   pair is fitted with the ring tied to the geometry (``geometry.container_radius_m``,
   ``geometry.lateral_offset_m``) and both amplitudes free, instead of the pair's centroid the single-echo
-  methods measure. Needs the waveform like zoom/ml.
+  methods measure. Needs the waveform like zoom/ml. Static echoes inside the lobe are columns of the model
+  with free per-antenna amplitudes (projected out, not subtracted): the rim ring, at
+  sqrt(rim depth^2 + radius^2) when ``geometry.container_height_m`` is known, plus any ranges put in
+  :attr:`RangeRefiner.clutter_ranges_m` (e.g. learned from pre-pour frames); only those between
+  ``DISC_CLUTTER_MIN_M`` and 3 range bins from the surface are used (closer ones would make the pair
+  singular); ``DISC_EXTRA_ECHOES`` more (the table, unknown to the geometry) are found in the fit's residual.
 """
 
 from __future__ import annotations
@@ -30,6 +35,10 @@ from radareye.dsp import refine as _dsp
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 
 REFINE_METHODS = (None, "parabolic", "zoom", "ml", "phase", "disc")
+#: "disc": static echoes nearer the surface than this [m] are left out of the model (nearly singular there).
+DISC_CLUTTER_MIN_M = 0.006
+#: "disc": unknown static echoes (the table, ...) taken from the fit's residual and added to the model.
+DISC_EXTRA_ECHOES = 1
 
 
 class RangeRefiner:
@@ -54,6 +63,13 @@ class RangeRefiner:
         self.freqs_hz: np.ndarray | None = None
         self.spacing_m: float | None = None
         self._phase: _dsp.PhaseRangeTracker | None = None
+        #: "disc": ranges [m] of static echoes to keep in the model besides the geometric rim (settable).
+        self.clutter_ranges_m: tuple[float, ...] = ()
+        self._rim_m = math.nan
+        if geometry.container_height_m is not None:
+            depth = float(geometry.radar_height_m - geometry.container_height_m)
+            if depth > 0.0:
+                self._rim_m = math.hypot(depth, float(geometry.container_radius_m))
 
     def set_waveform(self, freqs_hz: np.ndarray, spacing_m: float) -> None:
         """Sampled RF frequencies [K] (``cfg.freqs_hz``) and the RX spacing [m], for zoom/ml/phase."""
@@ -102,6 +118,8 @@ class RangeRefiner:
             assert self._phase is not None
             r = self._phase.update(x, coarse)
         elif self.method == "disc":
+            bin_m = _dsp.C_M_PER_S / (2.0 * abs(float(self.freqs_hz[-1] - self.freqs_hz[0])))
+            cl = [q for q in (self._rim_m, *self.clutter_ranges_m) if DISC_CLUTTER_MIN_M < abs(q - coarse) < 3 * bin_m]
             r, _ = _dsp.refine_range_disc(
                 x,
                 self.freqs_hz,
@@ -109,6 +127,8 @@ class RangeRefiner:
                 self.geometry.container_radius_m,
                 spacing_m=self.spacing_m,
                 lateral_offset_m=self.geometry.lateral_offset_m,
+                clutter_ranges_m=cl or None,
+                n_extra=DISC_EXTRA_ECHOES,
             )
         else:
             r = _dsp.refine_range(x, self.freqs_hz, coarse, method=self.method)
