@@ -39,7 +39,10 @@ class Pipeline:
         tracker: a registered tracker name (:data:`radareye.track.base.TRACKERS`) or a built tracker on
             ``grid``.
         clutter: ``None``/``"none"`` (no suppression), a :data:`radareye.dsp.clutter.CLUTTER_FILTERS` name
-            (options in ``clutter_options``) or a built filter with ``update(r) -> r``.
+            (options in ``clutter_options``) or a built filter with ``update(r) -> r``. Default
+            ``"adaptive"`` (the surface-excluding background: learns rim, table and leakage, never the
+            surface; on the simulated pours 0.26 cm median while pouring with it against 1.3 cm without), the
+            same default as ``radareye track``.
         grid: the AoA-ToF grid; default :func:`radareye.dsp.beamform.default_grid` for ``geometry``.
         tracker_options: keyword options of the tracker (when ``tracker`` is a name).
         window: the beamformer's sample window, ``"hann"`` (default: range sidelobes at -31 dB instead of the
@@ -56,7 +59,7 @@ class Pipeline:
         cfg: RadarConfig,
         geometry: MountGeometry,
         tracker: str | Tracker = "physics",
-        clutter: str | ClutterFilter | None = None,
+        clutter: str | ClutterFilter | None = "adaptive",
         grid: AoaTofGrid | None = None,
         tracker_options: dict[str, Any] | None = None,
         window: str = "hann",

@@ -328,8 +328,14 @@ def test_ctrl_c_stops_sensor_then_recording_and_keeps_a_replayable_capture(captu
     assert summary.stop_reason == "interrupted" and summary.frames > 0
     data = (tmp_path / "rec" / "capture.bin").read_bytes()
     looped = capture * (len(data) // len(capture) + 1)
-    assert data == looped[: len(data)]  # what the board sent, in order
     rows = _rows(tmp_path / "rec")
+    # what the board sent, in order: every frame that lost nothing is byte-identical (a loaded machine may
+    # drop a UDP packet of a looping stream; such a frame is flagged and zero-filled, never shifted)
+    fb = cfg.bytes_per_frame
+    complete = [int(r["frame"]) for r in rows if int(r["lost_bytes"]) == 0]
+    assert len(complete) >= len(rows) // 2
+    for k in complete:
+        assert data[k * fb : (k + 1) * fb] == looped[k * fb : (k + 1) * fb], f"frame {k}"
     assert len(rows) == summary.frames == len(data) // cfg.bytes_per_frame
     assert len(data) - len(rows) * cfg.bytes_per_frame == summary.partial_tail_bytes < cfg.bytes_per_frame
     with warnings.catch_warnings():

@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--container-radius", type=float, metavar="METRES", help="inner radius of the opening [m]")
     p.add_argument("--container-height", type=float, metavar="METRES", help="inner height bottom to rim [m]")
     p.add_argument("--tracker", default="physics", choices=list(TRACKERS))
-    p.add_argument("--clutter", default="none", help="static-clutter filter (radareye.dsp.clutter)")
+    p.add_argument("--clutter", default="adaptive", help="static-clutter filter (radareye.dsp.clutter): adaptive, none")
     p.add_argument("--no-pace", action="store_true", help="do not pace replayed frames at their recorded rate")
     p.add_argument("--save-png", metavar="DIR", help="headless: write PNG frames to DIR instead of a window")
     p.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
