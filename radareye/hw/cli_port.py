@@ -20,6 +20,34 @@ from typing import Any
 from radareye.config import CfgLine, RadarConfig
 from radareye.errors import SourceError
 
+#: Commands the SDK 3.x xWR68xx demo needs before its first sensorStart (a cfg lacking them was written for
+#: an older SDK or another demo).
+SDK3_REQUIRED_COMMANDS = (
+    "dfeDataOutputMode",
+    "channelCfg",
+    "adcCfg",
+    "adcbufCfg",
+    "profileCfg",
+    "chirpCfg",
+    "lowPower",
+    "guiMonitor",
+    "cfarCfg",
+    "multiObjBeamForming",
+    "calibDcRangeSig",
+    "clutterRemoval",
+    "compRangeBiasAndRxChanPhase",
+    "measureRangeBiasAndRxChanPhase",
+    "aoaFovCfg",
+    "cfarFovCfg",
+    "extendedMaxVelocity",
+    "CQRxSatMonitor",
+    "CQSigImgMonitor",
+    "analogMonitor",
+    "lvdsStreamCfg",
+    "calibData",
+)
+
+
 PROMPT = b"mmwDemo:/>"
 #: CLI UART rate of the demo firmware [baud].
 CLI_BAUD = 115200

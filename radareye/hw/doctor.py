@@ -18,35 +18,10 @@ from typing import Any
 
 from radareye.errors import RadarEyeError
 from radareye.hw import dca1000 as dca
+from radareye.hw.cli_port import SDK3_REQUIRED_COMMANDS
 
 PASS, FAIL, SKIP = "PASS", "FAIL", "SKIP"
 
-#: Commands the SDK 3.x xWR68xx demo needs before its first sensorStart (a cfg lacking them was written for
-#: an older SDK or another demo).
-SDK3_REQUIRED_COMMANDS = (
-    "dfeDataOutputMode",
-    "channelCfg",
-    "adcCfg",
-    "adcbufCfg",
-    "profileCfg",
-    "chirpCfg",
-    "lowPower",
-    "guiMonitor",
-    "cfarCfg",
-    "multiObjBeamForming",
-    "calibDcRangeSig",
-    "clutterRemoval",
-    "compRangeBiasAndRxChanPhase",
-    "measureRangeBiasAndRxChanPhase",
-    "aoaFovCfg",
-    "cfarFovCfg",
-    "extendedMaxVelocity",
-    "CQRxSatMonitor",
-    "CQSigImgMonitor",
-    "analogMonitor",
-    "lvdsStreamCfg",
-    "calibData",
-)
 
 #: Platform string of ``version`` -> RF band of the cfg it can run [GHz].
 PLATFORM_BANDS_GHZ = {"68": (60.0, 64.0), "18": (76.0, 81.0), "16": (76.0, 81.0), "14": (76.0, 81.0)}

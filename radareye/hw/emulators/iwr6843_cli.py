@@ -19,6 +19,8 @@ import threading
 import tty
 from collections.abc import Callable
 
+from radareye.hw.cli_port import SDK3_REQUIRED_COMMANDS
+
 PROMPT = "mmwDemo:/>"
 EOL = "\n\r"
 
@@ -59,31 +61,8 @@ COMMAND_ARGS: dict[str, tuple[int, ...]] = {
     "help": (0,),
 }
 
-#: Commands that must have been received before the first sensorStart.
-REQUIRED_FOR_START = (
-    "dfeDataOutputMode",
-    "channelCfg",
-    "adcCfg",
-    "adcbufCfg",
-    "profileCfg",
-    "chirpCfg",
-    "lowPower",
-    "guiMonitor",
-    "cfarCfg",
-    "multiObjBeamForming",
-    "calibDcRangeSig",
-    "clutterRemoval",
-    "compRangeBiasAndRxChanPhase",
-    "measureRangeBiasAndRxChanPhase",
-    "aoaFovCfg",
-    "cfarFovCfg",
-    "extendedMaxVelocity",
-    "CQRxSatMonitor",
-    "CQSigImgMonitor",
-    "analogMonitor",
-    "lvdsStreamCfg",
-    "calibData",
-)
+#: Commands that must have been received before the first sensorStart (the firmware's rule).
+REQUIRED_FOR_START = SDK3_REQUIRED_COMMANDS
 
 DEFAULT_SDK_VERSION = "03.05.00.04"
 DEFAULT_PLATFORM = "xWR68xx"
