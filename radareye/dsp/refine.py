@@ -383,6 +383,22 @@ def _disc_kernels(f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return out
 
 
+_resid_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _residual_kernels(f: np.ndarray, bin_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets [n] (every 0.2 bin over +/- 3 bins) and the zoom kernel exp(-j 4 pi f_k off / c) [K, n]."""
+    key = (f.shape[0], f.tobytes())
+    hit = _resid_cache.get(key)
+    if hit is None:
+        offs = np.arange(-3.0, 3.0 + 1e-9, 0.2) * bin_m
+        hit = (offs, np.exp(-4j * np.pi * f[:, None] * offs[None, :] / C_M_PER_S))
+        if len(_resid_cache) > 16:
+            _resid_cache.clear()
+        _resid_cache[key] = hit
+    return hit
+
+
 def _ring_factor_cached(
     f: np.ndarray, n_rx: int, spacing_m: float, range_m: float, radius_m: float, lateral_offset_m: float
 ) -> np.ndarray:
@@ -521,14 +537,14 @@ def refine_range_disc(
 
     def setup(r_ring: float) -> tuple:
         fr = _ring_factor_cached(f, m_rx, d, r_ring, float(radius_m), float(lateral_offset_m))  # [M, K]
-        y = np.vstack([xd.sum(axis=0), np.einsum("mk,mk->k", fr.conj(), xd)])  # [2, K]: c1^H, c2^H per k
+        y = np.vstack([xd.sum(axis=0), (fr.conj() * xd).sum(axis=0)])  # [2, K]: c1^H, c2^H per k
         mu = y @ v  # [2, P+1] Taylor coefficients of z1(delta), z2(delta) (envelopes)
         wk = fr.sum(axis=0)  # c1^H c2 weight per k
         nu = (wk.conj() @ v).conj()  # g(D) envelope: sum_k w_k exp(+j 4 pi fc_k D / c)
         t1 = t2 = None
         if qd is not None:  # the columns' components inside the clutter span, as Taylor series
             t1 = qd.conj().T @ vc  # [Q, P+1]
-            t2 = np.einsum("kq,mk,kp->mqp", qd.conj(), fr, vc)  # [M, Q, P+1]
+            t2 = qd.conj().T @ (fr[:, :, None] * vc[None, :, :])  # [M, Q, P+1]
         return mu, nu, float(m_rx * f.shape[0]), float(np.sum(np.abs(fr) ** 2)), t1, t2
 
     def cost(delta: np.ndarray, model: tuple):
@@ -596,12 +612,14 @@ def refine_range_disc(
             cols = np.exp(4j * np.pi * f[:, None] * np.asarray(known)[None, :] / C_M_PER_S)
             qk, _ = np.linalg.qr(cols)
             res = res - (res @ qk.conj()) @ qk.T
-        grid = r + np.arange(-3.0 * bin_m, 3.0 * bin_m, 0.05 * bin_m)
-        keep = np.abs(grid - r) > search_m
+        offs, kern = _residual_kernels(f, bin_m)  # fixed offsets about r: one derotation, one product
+        grid = r + offs  # every 0.2 bin over +/- 3 bins: ML polishes the peak
+        keep = np.abs(offs) > search_m
         for q in known:
             keep &= np.abs(grid - q) > 0.1 * bin_m
         if keep.any():
-            prof = (np.abs(zoom_range_profile(res, f, grid[keep])) ** 2).sum(axis=0)
+            rd = res * np.exp(-4j * np.pi * f * r / C_M_PER_S)[None, :]
+            prof = (np.abs(rd @ kern[:, keep]) ** 2).sum(axis=0)
             r_new = refine_range_ml(res, f, float(grid[keep][int(np.argmax(prof))]))
             if math.isfinite(r_new) and abs(r_new - r) > 0.75 * search_m:
                 return refine_range_disc(
@@ -623,6 +641,6 @@ def steer_pair_m(
     ``n_rx`` antennas, complex128 [n_rx, K] (unit mirror amplitude, device sign convention)."""
     f = np.asarray(freqs_hz, dtype=np.float64)
     re = math.sqrt(range_m**2 + radius_m**2 + lateral_offset_m**2)
-    fr = disc_ring_factor(f, n_rx, spacing_m, range_m, radius_m, lateral_offset_m)
+    fr = _ring_factor_cached(f, n_rx, float(spacing_m), float(range_m), float(radius_m), float(lateral_offset_m))
     s1 = np.exp(4j * np.pi * f * range_m / C_M_PER_S)[None, :]
     return s1 + ratio * fr * np.exp(4j * np.pi * f * re / C_M_PER_S)[None, :]
