@@ -193,8 +193,8 @@ def test_measured_tracker_runs_in_the_pipeline() -> None:
     opts = {"max_flow_ml_per_s": 400.0}
     measured = MeasuredTracker(make_stage("esprit", CFG, grid, geo), make_tracker("physics", grid, geo, **opts))
     pipes = {
-        "measured": Pipeline(CFG, geo, tracker=measured, grid=grid),
-        "spectrum": Pipeline(CFG, geo, tracker="physics", grid=grid, tracker_options=opts),
+        "measured": Pipeline(CFG, geo, tracker=measured, grid=grid, clutter=None),
+        "spectrum": Pipeline(CFG, geo, tracker="physics", grid=grid, tracker_options=opts, clutter=None),
     }
     from radareye.estimate import LevelEstimate
 

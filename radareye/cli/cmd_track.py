@@ -112,9 +112,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     g.add_argument(
         "--clutter",
-        default="adaptive",
+        default=None,
         help="static-clutter filter (radareye.dsp.clutter): adaptive (default; learns the rim, table and leakage, "
-        "never the surface), none, first-frames",
+        "never the surface), none (default with --measure, whose stage models static clutter itself), first-frames",
     )
     g.add_argument(
         "--measure",
@@ -241,7 +241,7 @@ def run_track(args: argparse.Namespace) -> int:
                     source.config,
                     geometry,
                     tracker=tracker,
-                    clutter=args.clutter,
+                    clutter=args.clutter or ("none" if args.measure else "adaptive"),
                     tracker_options=options,
                     window=args.window,
                     grid=grid,

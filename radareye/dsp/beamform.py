@@ -256,9 +256,8 @@ class Beamformer:
     def __call__(self, adc: np.ndarray, frame_index: int = 0, time_s: float = 0.0, complete: bool = True) -> Spectrum:
         """One frame's ADC cube [chirps, rx, samples] -> :class:`Spectrum` (chirps combined, clutter
         filter applied when one is set, spectrum on ``self.grid``)."""
-        r = self.combine(adc)
-        if self.clutter is not None:
-            r = np.asarray(self.clutter.update(r), dtype=np.complex64)
+        r_raw = self.combine(adc)
+        r = r_raw if self.clutter is None else np.asarray(self.clutter.update(r_raw), dtype=np.complex64)
         return Spectrum(
             power=self.power(r),
             grid=self.grid,
@@ -266,6 +265,7 @@ class Beamformer:
             frame_index=int(frame_index),
             time_s=float(time_s),
             complete=complete,
+            r_raw=None if self.clutter is None else r_raw,
         )
 
     def process(self, frame: RadarFrame) -> Spectrum:

@@ -44,6 +44,9 @@ class Spectrum:
         frame_index: index of the frame.
         time_s: time of the frame [s].
         complete: False when the frame lost bytes in transport (zero-filled).
+        r_raw: complex64 [rx, samples], the received vector before clutter suppression (None when no filter
+            was applied: then it equals ``r``). Model-based refinements that carry their own clutter model
+            (``refine="disc"``) fit this rather than the filtered ``r``.
     """
 
     power: np.ndarray
@@ -52,6 +55,7 @@ class Spectrum:
     frame_index: int = 0
     time_s: float = 0.0
     complete: bool = True
+    r_raw: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,8 @@ Methods (``refine=`` option of the trackers):
   :attr:`RangeRefiner.clutter_ranges_m` (e.g. learned from pre-pour frames); only those between
   ``DISC_CLUTTER_MIN_M`` and 3 range bins from the surface are used (closer ones would make the pair
   singular); ``DISC_EXTRA_ECHOES`` more (the table, unknown to the geometry) are found in the fit's residual.
+  It fits ``spectrum.r_raw`` (before clutter suppression) when the pipeline has a clutter filter: the
+  filter's single-point surface model would leave part of the pair in its background.
 """
 
 from __future__ import annotations
@@ -110,7 +112,10 @@ class RangeRefiner:
             return coarse
         if self.freqs_hz is None or self.spacing_m is None:
             raise ValueError(f"refine={self.method!r} needs the waveform: call set_waveform(cfg.freqs_hz, spacing_m)")
-        x = np.asarray(spectrum.r)
+        # "disc" models the static echoes itself (columns projected out): it fits the data before clutter
+        # suppression, whose single-point surface model would strip part of the mirror/edge pair
+        use_raw = self.method == "disc" and spectrum.r_raw is not None
+        x = np.asarray(spectrum.r_raw if use_raw else spectrum.r)
         angle = _geo.surface_angle_rad(self.geometry)
         if angle != 0.0:
             x = _dsp.derotate_angle(x, self.freqs_hz, angle, self.spacing_m)
