@@ -230,6 +230,12 @@ register_tracker(
     level_filter=False,
     edge_tails=False,
 )
+register_tracker(
+    "physics-disc",
+    "radareye.track.physics:PhysicsTracker",
+    "physics, the surface refined as a finite mirror (specular point + edge ring fitted): static accuracy, ~2-4 ms",
+    refine="disc",
+)
 register_tracker("peak", "radareye.track.peak:PeakTracker", "argmax of each spectrum (paper's peak detection)")
 register_tracker("smooth", "radareye.track.smooth:SmoothTracker", "average of the top-5 peaks over 5 frames")
 register_tracker("kalman", "radareye.track.kalman:KalmanTracker", "constant-velocity Kalman filter on the peak")
