@@ -161,9 +161,9 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="physics tracker follows a +6 dB interferer at 14 deg as its range crosses the surface's, then "
-    "the table ring beyond the bottom (median error ~3.3 cm, p95 8.9 cm while pouring; it locks again <0.5 s "
-    "after the pour); see report",
+    reason="physics tracker follows a +6 dB interferer at 14 deg while its range crosses the surface's within a "
+    "range bin (pouring median 1.5 cm, p95 7.3 cm; it locks again <0.5 s after the pour); a spectral tracker "
+    "cannot split echoes inside one bin (issue #10)",
 )
 def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-14deg")
@@ -200,9 +200,9 @@ def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="exact contract, leakage +11 dB over the surface: after the pour the min-cost path migrates to the "
-    "6 cm edge cell of the range window (inside the leakage's Hann main lobe; level reads 24.0 cm = H - 6 cm): "
-    "static median error 1.6 cm, p95 17 cm; see report",
+    reason="exact contract, leakage +11 dB over the surface: the grid now starts two bins beyond the leakage "
+    "and the adaptive filter learns it, but its sidelobes still pull the static level: median 2.1 cm, p95 3.9 cm "
+    "(was 1.6 / 17 cm with the path on the window's first cell)",
 )
 def test_static_after_pour_with_strong_leakage(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-leakage-8000")
@@ -214,9 +214,8 @@ def test_static_after_pour_with_strong_leakage(runs: _Runs) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="oil: the bottom seen through the liquid lies beyond the range window once the level rises, and its "
-    "main-lobe tail on the window's far edge cell (0.3227 m) wins over the 4 dB weaker surface: level reads "
-    "-2.27 cm after the pour (static median error 9.3 cm); see report",
+    reason="oil (|Gamma| 0.23): the bottom seen through the liquid, 4 dB stronger than the surface, lies within "
+    "about a bin of it; static median 1.2 cm, pouring median 1.2 cm (was 9.3 cm before the edge_tails option)",
 )
 def test_oil_pour(runs: _Runs) -> None:
     level, truth, pouring = runs.one("oil-pour")
