@@ -48,9 +48,16 @@ def run_export(args: argparse.Namespace) -> int:
     )
     src = ReplaySource.from_args(ns)
     out = Path(args.out) if args.out else src.path.with_suffix(f".{args.format}")
+    lost = 0
+
+    def frames():  # counts the frames flagged lost on the way through
+        nonlocal lost
+        for frame in src:
+            lost += not frame.complete
+            yield frame
+
     with src:
-        n = export_frames(src, src.config, out, args.format, source=str(src.path))
-    lost = sum(1 for k in range(len(src)) if src._lost.get(k, 0))
+        n = export_frames(frames(), src.config, out, args.format, source=str(src.path))
     print(
         f"wrote {n} frames of {src.config.frame_shape} [chirps, rx, samples] to {out} ({lost} flagged lost)",
         file=sys.stderr,
