@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -50,8 +51,20 @@ def _format_warning(message: Warning | str, category: type[Warning], *args: obje
     return f"warning: {message}\n"
 
 
+def _one_blas_thread() -> None:
+    """The pipeline's matrix products are tiny (16 x 256 by 256 x 64): OpenBLAS's thread pool makes them
+    several times slower on a 2-core machine (measured: `radareye track` on a 500-frame capture 2.5 s with the
+    pool, 0.54 s with one thread, identical output). One thread unless the user set the BLAS environment."""
+    if any(v in os.environ for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")):
+        return
+    from radareye.dsp.threads import set_blas_threads
+
+    set_blas_threads(1)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     warnings.formatwarning = _format_warning  # type: ignore[assignment]
+    _one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
