@@ -34,7 +34,6 @@ import numpy as np
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S
 from radareye.dsp.geometry import LEAKAGE_RANGE_M, container_range_window_m
-from radareye.dsp.refine import refine_range_ml, refine_range_ml_rows
 from radareye.dsp.types import MountGeometry
 from radareye.errors import RadarEyeError
 
@@ -78,28 +77,164 @@ def fit_point_echo(
     ``range0_m``, kept within ``bounds_m``); each antenna then gets its own range (the array term of an
     off-axis echo shifts it by up to 3 d sin(angle) / 2, a few mm) and a weighted least-squares complex
     amplitude. Returns (common range [m], model complex128 [rx, samples] = A_m exp(j 2 pi f_k 2 R_m / c)).
+    The same numbers as :func:`radareye.dsp.refine.refine_range_ml` (6 Newton steps) followed by
+    :func:`radareye.dsp.refine.refine_range_ml_rows` (2 steps) on the weighted x, computed faster
+    (:class:`_PointEchoFitter`).
     """
-    r_common, model, _ = _fit_point_echo(x, freqs_hz, range0_m, bounds_m)
+    r_common, model, _, _ = _PointEchoFitter(freqs_hz).fit(x, range0_m, bounds_m)
     return r_common, model
 
 
-def _fit_point_echo(
-    x: np.ndarray, freqs_hz: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None
-) -> tuple[float, np.ndarray, np.ndarray]:
-    """:func:`fit_point_echo` plus the unit-modulus steering exp(j 2 pi f_k 2 R_m / c) [rx, samples]."""
-    x = np.asarray(x, dtype=np.complex128)
-    f = np.asarray(freqs_hz, dtype=np.float64)
-    w = hann_weights(f.shape[0])
-    xw = x * w[None, :]
-    r_common = refine_range_ml(xw, f, range0_m)
-    if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
-        r_common = float(range0_m)
-    r_m = refine_range_ml_rows(xw, f, r_common, n_iter=2)
-    r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)  # per antenna only the array term (mm)
-    steer = np.exp(4j * np.pi * f[None, :] * r_m[:, None] / C_M_PER_S)
-    amp = (np.conj(steer) * xw).sum(axis=1) / w.sum()
-    model = amp[:, None] * steer
-    return r_common, model, steer
+class _PointEchoFitter:
+    """:func:`fit_point_echo` for one set of sampled frequencies, its constants computed once.
+
+    Same iterations as ``refine_range_ml`` / ``refine_range_ml_rows`` on xw = x * hann: Newton on
+    J(R) = sum_m |X_m(R)|^2, X_m(R) = sum_k xw[m, k] exp(j a_k R), a_k = -4 pi fc_k / c (fc: the centred
+    frequencies), then on each |X_m(R)|^2 alone. Instead of K complex exponentials per range and step, X
+    and its first two derivatives are expanded once per fit around a centre range R0 (a Taylor series in
+    (R - R0), ``N_TAYLOR`` terms, one [rx, K] x [K, 3 N] product):
+
+        d^j X_m / dR^j (R0 + d) = sum_n M[m, j, n] (a_max d)^n,
+        M[m, j, n] = sum_k xw[m, k] exp(j a_k R0) (j a_k)^j (j a_k / a_max)^n / n!
+
+    which is exact to ~rho^N / N! (rho = a_max |d| <= ``RHO_MAX``: < 1e-16); a step outside that radius
+    re-centres the series (the per-antenna steps then fall back to the direct sums). The kernel
+    exp(j a_k R) is built, on a uniform frequency grid (a linear chirp), as the outer product of two
+    sqrt(K)-long exponentials (block start x offset in the block).
+    """
+
+    N_TAYLOR = 16
+    RHO_MAX = 1.0
+
+    def __init__(self, freqs_hz: np.ndarray) -> None:
+        f = np.asarray(freqs_hz, dtype=np.float64)
+        k = f.shape[0]
+        self.freqs_hz = f
+        self.w = hann_weights(k)
+        self.w_sum = float(self.w.sum())
+        self.f_mean = float(f.mean())
+        fc = f - self.f_mean
+        wr = -4.0 * np.pi * fc / C_M_PER_S  # d(phase)/dR of the centred kernel [rad/m]
+        # [3, K]: the kernels of X, dX/dR, d2X/dR2 (times exp(j a_k R)), for the direct sums
+        self.v_t = np.stack([np.ones_like(wr), 1j * wr, -(wr**2)], axis=0)
+        self.step_max = C_M_PER_S / (2.0 * (f[-1] - f[0])) / 2.0 if k > 1 else math.inf
+        self.k = k
+        self._a = wr  # phase slope of each sample [rad/m]: kernel = exp(1j * a * R)
+        self._a_max = max(float(np.max(np.abs(wr))), 1e-12)
+        n = np.arange(self.N_TAYLOR)
+        fact = np.array([float(math.factorial(int(i))) for i in n])
+        u = 1j * wr / self._a_max  # [K]
+        taylor = u[:, None] ** n[None, :] / fact[None, :]  # [K, N]
+        # [K, 3 N]: derivative j (block j) of the series
+        vd = np.concatenate([taylor, (1j * wr)[:, None] * taylor, (-(wr**2))[:, None] * taylor], axis=1)
+        # each column of vd is real or imaginary (j^(j + n) times a real column): a real product, then the phase
+        self._vd_real = np.ascontiguousarray(vd.real + vd.imag)  # [K, 3 N]
+        self._vd_phase = np.where(np.abs(vd.real).sum(axis=0) > 0.0, 1.0 + 0j, 1j)  # [3 N]
+        self._t_buf = np.empty((2, 1, k))
+        self._n = n.astype(np.float64)
+        self._d_max = self.RHO_MAX / self._a_max  # radius of the series [m]
+        df = np.diff(f)
+        self._uniform = k >= 4 and bool(np.all(np.abs(df - df.mean()) <= 1e-12 * abs(df.mean())))
+        if self._uniform:
+            bs = int(math.ceil(math.sqrt(k)))
+            nb = int(math.ceil(k / bs))
+            da = float(wr[1] - wr[0])
+            self._a_block = wr[0] + da * bs * np.arange(nb)  # [nb] phase slope at each block start
+            self._a_off = da * np.arange(bs)  # [bs] offset within a block
+            self._nb, self._bs = nb, bs
+
+    def kernel(self, r_m: np.ndarray) -> np.ndarray:
+        """exp(-j 4 pi fc_k R_n / c) for ranges r_m [n]: complex128 [n, K]."""
+        r = np.asarray(r_m, dtype=np.float64)
+        if not self._uniform:
+            return np.exp(1j * (r[:, None] * self._a[None, :]))
+        p = np.exp(1j * (r[:, None] * self._a_block[None, :]))  # [n, nb]
+        q = np.exp(1j * (r[:, None] * self._a_off[None, :]))  # [n, bs]
+        e = (p[:, :, None] * q[:, None, :]).reshape(r.shape[0], self._nb * self._bs)
+        return e[:, : self.k] if e.shape[1] != self.k else e
+
+    def _series(self, xw: np.ndarray, r0: float) -> np.ndarray:
+        """M [rx, 3, N] of the expansion around ``r0`` (class docstring)."""
+        t = xw * self.kernel(np.array([r0]))
+        n_rx = xw.shape[0]
+        if self._t_buf.shape[1] != n_rx:
+            self._t_buf = np.empty((2, n_rx, self.k))
+        self._t_buf[0] = t.real
+        self._t_buf[1] = t.imag
+        y = self._t_buf.reshape(2 * n_rx, self.k) @ self._vd_real  # [2 rx, 3 N]
+        return ((y[:n_rx] + 1j * y[n_rx:]) * self._vd_phase).reshape(n_rx, 3, self.N_TAYLOR)
+
+    def fit(
+        self, x: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """x complex [rx, samples] -> (common range [m], model complex128 [rx, samples], unit-modulus steering
+        exp(j 2 pi f_k 2 R_m / c) complex128 [rx, samples], amplitudes A_m complex128 [rx])."""
+        xw = np.asarray(x, dtype=np.complex128) * self.w[None, :]
+        step_max, d_max, a_max, n = self.step_max, self._d_max, self._a_max, self._n
+        # common range: Newton on J(R) (refine_range_ml, 6 steps)
+        r = float(range0_m)
+        rc = r
+        m = self._series(xw, rc)
+        for _ in range(6):
+            if abs(r - rc) > d_max:
+                rc = r
+                m = self._series(xw, rc)
+            s = m @ ((a_max * (r - rc)) ** n)  # [rx, 3]: X, dX/dR, d2X/dR2 at r
+            g = h = 0.0  # dJ/dR = 2 Re sum_m conj(X) X', d2J/dR2 = 2 Re sum_m (|X'|^2 + conj(X) X'')
+            for s0, s1, s2 in s.tolist():
+                g += (s0.conjugate() * s1).real
+                h += s1.real * s1.real + s1.imag * s1.imag + (s0.conjugate() * s2).real
+            g *= 2.0
+            h *= 2.0
+            if h >= 0.0:  # not in a peak's concave region: gradient step of bounded size
+                step = math.copysign(step_max / 4.0, g) if g != 0.0 else 0.0
+            else:
+                step = -g / h
+            step = min(max(step, -step_max), step_max)
+            r += step
+            if abs(step) < 1e-9:
+                break
+        r_common = r
+        if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
+            r_common = float(range0_m)
+        if abs(r_common - rc) > d_max:
+            rc = r_common
+            m = self._series(xw, rc)
+        # per antenna: Newton on |X_m(R)|^2 from the common range (refine_range_ml_rows, 2 steps); [rx] is
+        # a handful of antennas: the step arithmetic in Python scalars
+        n_rx = xw.shape[0]
+        r_m = [r_common] * n_rx
+        xv = None
+        q_step = step_max / 4.0
+        for _ in range(2):
+            d = [ri - rc for ri in r_m]
+            if max(abs(di) for di in d) <= d_max:
+                pw = np.vander(a_max * np.array(d), self.N_TAYLOR, increasing=True)  # [rx, N]
+                s = np.matmul(m, pw[:, :, None])  # [rx, 3, 1]
+            else:  # far from the series' centre: the direct sums
+                if xv is None:
+                    xv = xw[:, None, :] * self.v_t[None, :, :]  # [rx, 3, K]
+                s = np.matmul(xv, self.kernel(np.array(r_m))[:, :, None])
+            worst = 0.0
+            for i, (s0, s1, s2) in enumerate(s[:, :, 0].tolist()):
+                g = 2.0 * (s0.conjugate() * s1).real
+                h = 2.0 * (s1.real * s1.real + s1.imag * s1.imag + (s0.conjugate() * s2).real)
+                st = -g / h if h < 0.0 else (q_step if g > 0.0 else -q_step if g < 0.0 else 0.0)
+                st = min(max(st, -step_max), step_max)
+                r_m[i] += st
+                worst = max(worst, abs(st))
+            if worst < 1e-9:
+                break
+        r_m = np.array(r_m)
+        r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)  # per antenna only the array term (mm)
+        # exp(+j 4 pi f_k R_m / c) = conj(centred kernel) * exp(+j 4 pi f_mean R_m / c)
+        kern = self.kernel(r_m)
+        phase = np.exp(4j * np.pi * self.f_mean * r_m / C_M_PER_S)
+        steer = kern.conj() * phase[:, None]
+        # least-squares amplitude sum_k conj(steer) xw / sum w = conj(phase) X_m(R_m) / sum w
+        amp = np.einsum("mk,mk->m", kern, xw) * (phase.conj() / self.w_sum)
+        model = amp[:, None] * steer
+        return r_common, model, steer, amp
 
 
 class NoClutter(ClutterFilter):
@@ -269,10 +404,11 @@ class SurfaceExcludingBackground(ClutterFilter):
         self.reacquire_ratio = float(reacquire_ratio)
         self.reacquire_frames = int(reacquire_frames)
         self.initial = None if initial is None else np.asarray(initial, dtype=np.complex128)
-        k = self.freqs_hz.shape[0]
         self._ranges = np.linspace(r0, r1, int(n_search))
-        hann = hann_weights(k)
+        self._fitter = _PointEchoFitter(self.freqs_hz)
+        hann = self._fitter.w
         self._w = hann
+        self._peak_scale = float(hann.sum()) ** 2
         self._e = (
             hann[:, None] * np.exp(-4j * np.pi * self.freqs_hz[:, None] * self._ranges[None, :] / C_M_PER_S)
         ).astype(np.complex64)
@@ -289,10 +425,10 @@ class SurfaceExcludingBackground(ClutterFilter):
         self._n_weaker = 0
         self._steer: np.ndarray | None = None
 
-    def _peak_power(self, model: np.ndarray, steer: np.ndarray) -> float:
-        """Peak of the weighted profile sum_m |X_m|^2 of a fitted point echo: sum_m |A_m|^2 (sum w)^2."""
-        amp = model[:, 0] / steer[:, 0]
-        return float(np.sum(np.abs(amp) ** 2)) * float(self._w.sum()) ** 2
+    def _peak_power(self, amp: np.ndarray) -> float:
+        """Peak of the weighted profile sum_m |X_m|^2 of a fitted point echo of amplitudes ``amp`` [rx]:
+        sum_m |A_m|^2 (sum w)^2."""
+        return float(amp.real @ amp.real + amp.imag @ amp.imag) * self._peak_scale
 
     def _fit_surface(self, e: np.ndarray) -> np.ndarray:
         e_prof = e.astype(np.complex64) @ self._e
@@ -317,10 +453,11 @@ class SurfaceExcludingBackground(ClutterFilter):
             i = int(np.argmax(np.where(cand, prof, -1.0))) if cand.any() else int(np.argmax(prof))
             start = float(rg[i])
             bounds = (start - 1.5 * step, start + 1.5 * step)
-        r_fit, model, steer = _fit_point_echo(e, self.freqs_hz, start, bounds)
+        fit = self._fitter.fit
+        r_fit, model, steer, amp = fit(e, start, bounds)
         # A strong echo within a few bins (gripper, source container) pulls the single-echo fit: fit it too
         # and refit the surface without it (alternating, ``n_interferer_passes`` times).
-        p_surf = self._peak_power(model, steer)
+        p_surf = p_here = self._peak_power(amp)
         for _ in range(self.n_interferer_passes):
             rest = e - model
             prof_r = (np.abs(e_prof - model.astype(np.complex64) @ self._e) ** 2).sum(axis=0)
@@ -334,8 +471,9 @@ class SurfaceExcludingBackground(ClutterFilter):
             if prof_r[k] < self.interferer_ratio * p_surf:
                 break
             g0 = float(rg[k])
-            _, g_model = fit_point_echo(rest, self.freqs_hz, g0, (g0 - 1.5 * step, g0 + 1.5 * step))
-            r_fit, model, steer = _fit_point_echo(e - g_model, self.freqs_hz, r_fit, bounds)
+            _, g_model, _, _ = fit(rest, g0, (g0 - 1.5 * step, g0 + 1.5 * step))
+            r_fit, model, steer, amp = fit(e - g_model, r_fit, bounds)
+            p_here = self._peak_power(amp)
         self.surface_range_m = r_fit
         self._steer = steer
         # Re-acquisition: another peak in the window much stronger than the tracked one for a few frames
@@ -344,7 +482,6 @@ class SurfaceExcludingBackground(ClutterFilter):
         if self.rim_range_m is not None:
             pk_all &= np.abs(rg - self.rim_range_m) > self.rim_guard_m
         p_other = float(np.max(np.where(pk_all, prof, -1.0))) if pk_all.any() else -1.0
-        p_here = self._peak_power(model, steer)
         self._n_weaker = self._n_weaker + 1 if p_other > self.reacquire_ratio * p_here else 0
         if self._n_weaker >= self.reacquire_frames:
             self.surface_range_m = math.nan
