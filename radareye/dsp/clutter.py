@@ -88,51 +88,30 @@ def fit_point_echo(
 class _PointEchoFitter:
     """:func:`fit_point_echo` for one set of sampled frequencies, its constants computed once.
 
-    Same iterations as ``refine_range_ml`` / ``refine_range_ml_rows`` on xw = x * hann: Newton on
-    J(R) = sum_m |X_m(R)|^2, X_m(R) = sum_k xw[m, k] exp(j a_k R), a_k = -4 pi fc_k / c (fc: the centred
-    frequencies), then on each |X_m(R)|^2 alone. Instead of K complex exponentials per range and step, X
-    and its first two derivatives are expanded once per fit around a centre range R0 (a Taylor series in
-    (R - R0), ``N_TAYLOR`` terms, one [rx, K] x [K, 3 N] product):
-
-        d^j X_m / dR^j (R0 + d) = sum_n M[m, j, n] (a_max d)^n,
-        M[m, j, n] = sum_k xw[m, k] exp(j a_k R0) (j a_k)^j (j a_k / a_max)^n / n!
-
-    which is exact to ~rho^N / N! (rho = a_max |d| <= ``RHO_MAX``: < 1e-16); a step outside that radius
-    re-centres the series (the per-antenna steps then fall back to the direct sums). The kernel
-    exp(j a_k R) is built, on a uniform frequency grid (a linear chirp), as the outer product of two
-    sqrt(K)-long exponentials (block start x offset in the block).
+    The same iterations as ``refine_range_ml`` (6 Newton steps on J(R) = sum_m |X_m(R)|^2) followed by
+    ``refine_range_ml_rows`` (2 steps on each |X_m(R)|^2) on xw = x * hann, with X_m(R) = sum_k xw[m, k]
+    exp(j a_k R), a_k = -4 pi fc_k / c (fc: the centred frequencies), computed with fewer and cheaper
+    array operations: the derivative kernels are folded into xw once per fit (X, dX/dR, d2X/dR2 of all
+    antennas are one [rx * 3, K] x [K] product per step), the step arithmetic over the few antennas is done
+    in Python scalars, and on a uniform frequency grid (a linear chirp) the per-antenna kernels
+    exp(j a_k R_m) are built as the outer product of two sqrt(K)-long exponentials (block start x offset in
+    the block) instead of K complex exponentials per antenna.
     """
-
-    N_TAYLOR = 16
-    RHO_MAX = 1.0
 
     def __init__(self, freqs_hz: np.ndarray) -> None:
         f = np.asarray(freqs_hz, dtype=np.float64)
         k = f.shape[0]
         self.freqs_hz = f
+        self.k = k
         self.w = hann_weights(k)
         self.w_sum = float(self.w.sum())
         self.f_mean = float(f.mean())
-        fc = f - self.f_mean
-        wr = -4.0 * np.pi * fc / C_M_PER_S  # d(phase)/dR of the centred kernel [rad/m]
-        # [3, K]: the kernels of X, dX/dR, d2X/dR2 (times exp(j a_k R)), for the direct sums
+        wr = -4.0 * np.pi * (f - self.f_mean) / C_M_PER_S  # d(phase)/dR of the centred kernel [rad/m]
+        self._ja = 1j * wr  # kernel = exp(ja * R)
+        # [3, K]: the kernels of X, dX/dR, d2X/dR2 (times exp(j a_k R))
         self.v_t = np.stack([np.ones_like(wr), 1j * wr, -(wr**2)], axis=0)
         self.step_max = C_M_PER_S / (2.0 * (f[-1] - f[0])) / 2.0 if k > 1 else math.inf
-        self.k = k
-        self._a = wr  # phase slope of each sample [rad/m]: kernel = exp(1j * a * R)
-        self._a_max = max(float(np.max(np.abs(wr))), 1e-12)
-        n = np.arange(self.N_TAYLOR)
-        fact = np.array([float(math.factorial(int(i))) for i in n])
-        u = 1j * wr / self._a_max  # [K]
-        taylor = u[:, None] ** n[None, :] / fact[None, :]  # [K, N]
-        # [K, 3 N]: derivative j (block j) of the series
-        vd = np.concatenate([taylor, (1j * wr)[:, None] * taylor, (-(wr**2))[:, None] * taylor], axis=1)
-        # each column of vd is real or imaginary (j^(j + n) times a real column): a real product, then the phase
-        self._vd_real = np.ascontiguousarray(vd.real + vd.imag)  # [K, 3 N]
-        self._vd_phase = np.where(np.abs(vd.real).sum(axis=0) > 0.0, 1.0 + 0j, 1j)  # [3 N]
-        self._t_buf = np.empty((2, 1, k))
-        self._n = n.astype(np.float64)
-        self._d_max = self.RHO_MAX / self._a_max  # radius of the series [m]
+        self._k_mean = 4.0 * np.pi * self.f_mean / C_M_PER_S  # exp(+j k_mean R): the uncentred phase
         df = np.diff(f)
         self._uniform = k >= 4 and bool(np.all(np.abs(df - df.mean()) <= 1e-12 * abs(df.mean())))
         if self._uniform:
@@ -143,26 +122,26 @@ class _PointEchoFitter:
             self._a_off = da * np.arange(bs)  # [bs] offset within a block
             self._nb, self._bs = nb, bs
 
+    def _outer_exp(self, r: np.ndarray, a_block: np.ndarray, a_off: np.ndarray) -> np.ndarray:
+        """exp(j (a_block[i] + a_off[l]) r_n) for r [n] as [n, K] (uniform grid: sample k = i * bs + l)."""
+        p = np.exp(1j * (r[:, None] * a_block[None, :]))  # [n, nb]
+        q = np.exp(1j * (r[:, None] * a_off[None, :]))  # [n, bs]
+        e = (p[:, :, None] * q[:, None, :]).reshape(r.shape[0], self._nb * self._bs)
+        return e[:, : self.k] if e.shape[1] != self.k else e
+
     def kernel(self, r_m: np.ndarray) -> np.ndarray:
         """exp(-j 4 pi fc_k R_n / c) for ranges r_m [n]: complex128 [n, K]."""
         r = np.asarray(r_m, dtype=np.float64)
         if not self._uniform:
-            return np.exp(1j * (r[:, None] * self._a[None, :]))
-        p = np.exp(1j * (r[:, None] * self._a_block[None, :]))  # [n, nb]
-        q = np.exp(1j * (r[:, None] * self._a_off[None, :]))  # [n, bs]
-        e = (p[:, :, None] * q[:, None, :]).reshape(r.shape[0], self._nb * self._bs)
-        return e[:, : self.k] if e.shape[1] != self.k else e
+            return np.exp(self._ja[None, :] * r[:, None])
+        return self._outer_exp(r, self._a_block, self._a_off)
 
-    def _series(self, xw: np.ndarray, r0: float) -> np.ndarray:
-        """M [rx, 3, N] of the expansion around ``r0`` (class docstring)."""
-        t = xw * self.kernel(np.array([r0]))
-        n_rx = xw.shape[0]
-        if self._t_buf.shape[1] != n_rx:
-            self._t_buf = np.empty((2, n_rx, self.k))
-        self._t_buf[0] = t.real
-        self._t_buf[1] = t.imag
-        y = self._t_buf.reshape(2 * n_rx, self.k) @ self._vd_real  # [2 rx, 3 N]
-        return ((y[:n_rx] + 1j * y[n_rx:]) * self._vd_phase).reshape(n_rx, 3, self.N_TAYLOR)
+    def steering(self, r_m: np.ndarray) -> np.ndarray:
+        """exp(+j 4 pi f_k R_n / c) (uncentred frequencies) for ranges r_m [n]: complex128 [n, K]."""
+        r = np.asarray(r_m, dtype=np.float64)
+        if not self._uniform:
+            return np.exp(-self._ja[None, :] * r[:, None]) * np.exp(1j * self._k_mean * r)[:, None]
+        return self._outer_exp(r, self._k_mean - self._a_block, -self._a_off)
 
     def fit(
         self, x: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None
@@ -170,24 +149,24 @@ class _PointEchoFitter:
         """x complex [rx, samples] -> (common range [m], model complex128 [rx, samples], unit-modulus steering
         exp(j 2 pi f_k 2 R_m / c) complex128 [rx, samples], amplitudes A_m complex128 [rx])."""
         xw = np.asarray(x, dtype=np.complex128) * self.w[None, :]
-        step_max, d_max, a_max, n = self.step_max, self._d_max, self._a_max, self._n
+        n_rx = xw.shape[0]
+        xv = (xw[:, None, :] * self.v_t[None, :, :]).reshape(3 * n_rx, self.k)  # [rx * 3, K]
+        step_max = self.step_max
+        q_step = step_max / 4.0
         # common range: Newton on J(R) (refine_range_ml, 6 steps)
         r = float(range0_m)
-        rc = r
-        m = self._series(xw, rc)
         for _ in range(6):
-            if abs(r - rc) > d_max:
-                rc = r
-                m = self._series(xw, rc)
-            s = m @ ((a_max * (r - rc)) ** n)  # [rx, 3]: X, dX/dR, d2X/dR2 at r
+            s = xv @ np.exp(self._ja * r)  # [rx * 3]: X, dX/dR, d2X/dR2 of each antenna at r
+            sl = s.tolist()
             g = h = 0.0  # dJ/dR = 2 Re sum_m conj(X) X', d2J/dR2 = 2 Re sum_m (|X'|^2 + conj(X) X'')
-            for s0, s1, s2 in s.tolist():
+            for i in range(0, 3 * n_rx, 3):
+                s0, s1, s2 = sl[i], sl[i + 1], sl[i + 2]
                 g += (s0.conjugate() * s1).real
                 h += s1.real * s1.real + s1.imag * s1.imag + (s0.conjugate() * s2).real
             g *= 2.0
             h *= 2.0
             if h >= 0.0:  # not in a peak's concave region: gradient step of bounded size
-                step = math.copysign(step_max / 4.0, g) if g != 0.0 else 0.0
+                step = math.copysign(q_step, g) if g != 0.0 else 0.0
             else:
                 step = -g / h
             step = min(max(step, -step_max), step_max)
@@ -197,26 +176,18 @@ class _PointEchoFitter:
         r_common = r
         if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
             r_common = float(range0_m)
-        if abs(r_common - rc) > d_max:
-            rc = r_common
-            m = self._series(xw, rc)
-        # per antenna: Newton on |X_m(R)|^2 from the common range (refine_range_ml_rows, 2 steps); [rx] is
-        # a handful of antennas: the step arithmetic in Python scalars
-        n_rx = xw.shape[0]
+        # per antenna: Newton on |X_m(R)|^2 from the common range (refine_range_ml_rows, 2 steps); the first
+        # step has one kernel for all antennas
         r_m = [r_common] * n_rx
-        xv = None
-        q_step = step_max / 4.0
-        for _ in range(2):
-            d = [ri - rc for ri in r_m]
-            if max(abs(di) for di in d) <= d_max:
-                pw = np.vander(a_max * np.array(d), self.N_TAYLOR, increasing=True)  # [rx, N]
-                s = np.matmul(m, pw[:, :, None])  # [rx, 3, 1]
-            else:  # far from the series' centre: the direct sums
-                if xv is None:
-                    xv = xw[:, None, :] * self.v_t[None, :, :]  # [rx, 3, K]
-                s = np.matmul(xv, self.kernel(np.array(r_m))[:, :, None])
+        for it in range(2):
+            if it == 0:
+                sl = (xv @ np.exp(self._ja * r_common)).tolist()
+            else:
+                kern = self.kernel(np.array(r_m))  # [rx, K]
+                sl = np.matmul(xv.reshape(n_rx, 3, self.k), kern[:, :, None]).ravel().tolist()
             worst = 0.0
-            for i, (s0, s1, s2) in enumerate(s[:, :, 0].tolist()):
+            for i in range(n_rx):
+                s0, s1, s2 = sl[3 * i], sl[3 * i + 1], sl[3 * i + 2]
                 g = 2.0 * (s0.conjugate() * s1).real
                 h = 2.0 * (s1.real * s1.real + s1.imag * s1.imag + (s0.conjugate() * s2).real)
                 st = -g / h if h < 0.0 else (q_step if g > 0.0 else -q_step if g < 0.0 else 0.0)
@@ -225,14 +196,11 @@ class _PointEchoFitter:
                 worst = max(worst, abs(st))
             if worst < 1e-9:
                 break
-        r_m = np.array(r_m)
-        r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)  # per antenna only the array term (mm)
-        # exp(+j 4 pi f_k R_m / c) = conj(centred kernel) * exp(+j 4 pi f_mean R_m / c)
-        kern = self.kernel(r_m)
-        phase = np.exp(4j * np.pi * self.f_mean * r_m / C_M_PER_S)
-        steer = kern.conj() * phase[:, None]
-        # least-squares amplitude sum_k conj(steer) xw / sum w = conj(phase) X_m(R_m) / sum w
-        amp = np.einsum("mk,mk->m", kern, xw) * (phase.conj() / self.w_sum)
+        # per antenna only the array term (mm)
+        r_arr = np.array([ri if abs(ri - r_common) <= 0.01 else r_common for ri in r_m])
+        steer = self.steering(r_arr)  # [rx, K]
+        # weighted least-squares amplitude: sum_k conj(steer) xw / sum_k w
+        amp = np.einsum("mk,mk->m", steer.conj(), xw) / self.w_sum
         model = amp[:, None] * steer
         return r_common, model, steer, amp
 
