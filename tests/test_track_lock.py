@@ -81,13 +81,18 @@ def test_physics_keeps_lock_where_peak_jumps(kind: str) -> None:
 
 def test_rate_bound_is_what_keeps_lock_in_the_burst() -> None:
     """Without the max-flow rate bound the path slides along the lobes to the interferer 8 cm away (the
-    quantized Q x Q window alone allows 11 cm/s on the default grid); with it, it cannot."""
+    quantized Q x Q window alone allows 11 cm/s on the default grid); with it, it cannot. The interferer sits
+    at the rim's range, where the inside-container window's edge tails would keep it out by themselves: that
+    window is off here, so the rate bound alone is what is measured."""
     frames, levels, inter = _scene("burst")
-    free = np.abs(_errors_cm("physics", frames, levels, max_flow_ml_per_s=None))
-    bound = np.abs(_errors_cm("physics", frames, levels))
+    free = np.abs(_errors_cm("physics", frames, levels, max_flow_ml_per_s=None, inside_container=False))
+    bound = np.abs(_errors_cm("physics", frames, levels, inside_container=False))
     on = np.isfinite(inter)
     assert free[on].max() > 4.0
     assert bound[on].max() < 0.5
+    # with the window (default), its near-edge tails alone keep the path off the echo at the rim
+    window = np.abs(_errors_cm("physics", frames, levels, max_flow_ml_per_s=None))
+    assert window[on].max() < 0.5
 
 
 def test_static_level_accuracy_sub_millimetre() -> None:

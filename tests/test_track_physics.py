@@ -221,3 +221,52 @@ def test_edge_tails_keep_the_path_off_a_slope_into_the_window_edge() -> None:
         e_on, e_off = on.update(s), off.update(s)
     assert e_on.bin[1] == 40
     assert e_off.bin[1] < 10
+
+
+def _lobe(j: np.ndarray, centre: float, width_cells: float) -> np.ndarray:
+    return np.exp(-0.5 * ((j - centre) / width_cells) ** 2)
+
+
+def test_static_start_leaves_a_fading_rim_echo_at_once() -> None:
+    """A 12 cm container: before the clutter filter has learnt it, the rim's echo (nearer, 2x the empty
+    bottom's) is the strongest of the first init frames, then fades. The static period is evidence for every
+    cell, not a pin on its strongest one: the path starts on the surface and is there within a few frames
+    (a pinned start would cross the 10 cm to the surface at the 5 cm/s rate bound, for 2 s)."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.16, 0.32, 81))  # 2 mm cells
+    geo = MountGeometry(radar_height_m=0.30, container_radius_m=0.04, container_height_m=0.12)
+    j = np.arange(81)
+    j_rim, j_surf = 12.3, 65  # 0.185 m (rim), 0.29 m (surface at 1 cm)
+    spectra = [
+        Spectrum(
+            (2.0 * np.exp(-t / 8.0) * _lobe(j, j_rim, 8.0) + _lobe(j, j_surf, 8.0))[None, :], grid, None, t, 0.02 * t
+        )
+        for t in range(60)
+    ]
+    fast = PhysicsTracker(grid, geo, history=16, refine=None)  # the ring commits the start cell too
+    lit = LiteralPhysicsTracker(grid, geo, refine=None)
+    bins = []
+    for s in spectra:
+        a, b = fast.update(s), lit.update(s)
+        assert a.bin == b.bin
+        bins.append(a.bin[1])
+    np.testing.assert_array_equal(fast.path(), lit.path())
+    assert bins[4] == round(j_rim)  # the init frames' estimate: the strongest echo so far, the rim
+    assert all(b == j_surf for b in bins[15:])
+    assert (fast.path()[:, 1] == j_surf).all()  # in hindsight the whole path, init frames included
+
+
+def test_edge_tails_at_the_container_window_edge() -> None:
+    """An 8 cm container: the gripper above the rim is outside the inside-container window (rim - 1 cm), but
+    its lobe's tail slopes down into the window's first cells, higher than the surface. Those cells get no
+    reward (the tail of an echo outside the window), so the start and the path stay on the surface."""
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.16, 0.32, 81))
+    geo = MountGeometry(radar_height_m=0.30, container_radius_m=0.04, container_height_m=0.08)
+    j = np.arange(81)
+    j_surf = 55  # 0.27 m: level 3 cm
+    p = (4.0 * _lobe(j, 17.5, 8.0) + _lobe(j, j_surf, 8.0))[None, :]  # gripper at 0.195 m, window from 0.21 m
+    fast, lit = PhysicsTracker(grid, geo, refine=None), LiteralPhysicsTracker(grid, geo, refine=None)
+    for t in range(20):
+        s = Spectrum(p, grid, None, t, 0.02 * t)
+        a, b = fast.update(s), lit.update(s)
+        assert a.bin == b.bin == (0, j_surf)
+    np.testing.assert_array_equal(fast.path(), lit.path())

@@ -8,7 +8,8 @@
   every path, for tiny inputs (validates the literal tracker itself).
 
 Conventions (shared with the fast tracker, see its module docstring): the predecessor of slot 0 is a
-phantom node with P = 0 (pinned to the start cell, or free); E_t(x) is the cost of the best path ending at x.
+phantom node with P = 0 (pinned to the start cell, free, or after a static period any allowed cell at the cost
+-2 sum of the static frames' P there); E_t(x) is the cost of the best path ending at x.
 """
 
 from __future__ import annotations
@@ -189,6 +190,7 @@ class LiteralPhysicsTracker(Tracker):
         self._init: list[list[float]] | None = None
         self._init_n = 0
         self._start: tuple[int, int] | None = None
+        self._soft = False  # the start is the best path's predecessor of slot 0 (after a static period)
         self._prev = [[0.0] * n_r for _ in range(n_a)]
         start = self._initial_cell(initial)
         if start is not None:
@@ -216,15 +218,17 @@ class LiteralPhysicsTracker(Tracker):
             self._updates.append(None)
             return LevelEstimate.none()
         usable = [[bool(self.mask[i, j]) for j in range(n_r)] for i in range(n_a)]
+        # the nearest allowed range cell (rim - 1 cm with inside_container): the near edge the tails run into
+        j0 = min([j for j in range(n_r) if any(self.mask[i, j] for i in range(n_a))] or [0])
         if self.edge_tails and n_r >= 3:
             env = [max(float(power[i, j]) for i in range(n_a)) for j in range(n_r)]
-            k = 0  # leading descent of the range envelope: env[0] > env[1] > ... > env[k]
+            k = j0  # leading descent of the range envelope from j0: env[j0] > env[j0 + 1] > ... > env[k]
             while k < n_r - 1 and env[k + 1] < env[k]:
                 k += 1
-            m = 0  # trailing ascent into the last cell
+            m = 0  # trailing ascent into the grid's last cell
             while m < n_r - 1 and env[n_r - 2 - m] < env[n_r - 1 - m]:
                 m += 1
-            if (k or m) and k + m < n_r:
+            if (k > j0 or m) and any(self.mask[i, j] for i in range(n_a) for j in range(k, n_r - m)):
                 usable = [[usable[i][j] and k <= j < n_r - m for j in range(n_r)] for i in range(n_a)]
         p = [[float(power[i, j]) if usable[i][j] else 0.0 for j in range(n_r)] for i in range(n_a)]
         if self.normalize == "max":
@@ -253,7 +257,12 @@ class LiteralPhysicsTracker(Tracker):
             ]
             best = max(interior or cells, key=lambda c: (v[c[0]][c[1]], -c[0] * n_r - c[1]))
             if self._init_n >= self.init_frames:
-                self._pin(best)
+                # every allowed cell may start the path, at the cost of staying there through the init frames
+                # (each frame an interior slot: two transitions charge it); best is only the estimate meanwhile
+                self._e = [[-2.0 * v[i][j] if self.mask[i, j] else math.inf for j in range(n_r)] for i in range(n_a)]
+                self._prev = [[0.0] * n_r for _ in range(n_a)]
+                self._start = best
+                self._soft = True
                 self._last_t = t
             r = self._filtered(self.refiner.refine(spectrum, *best), t)
             return self._estimate(best[0], best[1], r, p[best[0]][best[1]])
@@ -305,10 +314,13 @@ class LiteralPhysicsTracker(Tracker):
             for s in range(len(self._bps) - 1, 0, -1):
                 cells.append(self._bps[s][cells[-1][0]][cells[-1][1]])
             cells.reverse()
+        start = self._start
+        if self._soft and cells and self._bps[0][cells[0][0]][cells[0][1]] != (-1, -1):
+            start = self._bps[0][cells[0][0]][cells[0][1]]
         out = np.full((len(self._updates), 2), -1, dtype=np.int64)
         for k, u in enumerate(self._updates):
             if isinstance(u, int):
                 out[k] = cells[u]
-            elif u == "init" and self._start is not None:
-                out[k] = self._start
+            elif u == "init" and start is not None:
+                out[k] = start
         return out

@@ -43,8 +43,16 @@ Start
 the cell nearest its level): the static level before pouring is the reliable start. ``reset(None)`` (the
 default) takes the first ``init_frames`` spectra as the static pre-pour period: the estimate during it is the
 strongest interior range peak of their running mean (inside the opening window; :func:`strongest_interior_peak`
-skips maxima on the grid's edge cells, which belong to echoes outside the window such as the TX->RX leakage),
-and the DP then starts from that cell.
+skips maxima on the grid's edge cells, which belong to echoes outside the window such as the TX->RX leakage).
+The level is constant during that period, so when it ends every allowed cell x may start the path, at the cost
+of the path that stayed on x through it, E(x) = -2 sum_t P_t(x) (each static frame weighs as an interior slot:
+two transitions charge it), and the DP goes on from there; the path's start (what :meth:`PhysicsTracker.path`
+reports for the init frames) is its best path's predecessor of the first slot, revised as evidence comes in.
+Pinning the start to the strongest cell instead would be wrong whenever a static echo outshines the surface
+during those frames only: the rim of a tall container before the adaptive clutter filter has learnt it
+(12 cm container, 0.3 m mount: the rim, 2x the empty bottom at first, fades within ~30 frames; pinned there,
+the path then needed 2.6 s to cross the 12 cm to the bottom under the rate bound: 95 frames off by > 2 cm,
+p95 12.3 cm; now 24 frames, p95 1.6 cm, as the kalman tracker; ``sweep-containers`` seed 5000).
 ``init_frames=0`` starts the DP free (every cell equally likely).
 
 Beyond the paper (each an option; ``physics-paper`` in the registry turns them all off)
@@ -63,10 +71,16 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
   bottom (the table around the container) or above the rim are unreachable
   (:func:`radareye.track.base.container_range_mask`, 1 cm margin).
 - ``refine`` (default ``"parabolic"``): sub-cell range at the tracked cell (:mod:`radareye.track.refine`).
-- ``edge_tails`` (default on): cells on a monotone slope of the range envelope running into the grid's first
-  or last range cell (:func:`edge_tails`) are the main-lobe tail of an echo outside the window (the TX->RX
-  leakage before the nearest range, the table or the bottom seen through oil beyond the farthest): they get
-  P = 0 in the cost and the normalization, so the path cannot be pulled onto the window's edge.
+- ``edge_tails`` (default on): cells on a monotone slope of the range envelope running into the nearest range
+  cell the tracker may use (the grid's first, or rim - 1 cm with ``inside_container``) or into the grid's last
+  cell (:func:`edge_tails`) are the main-lobe tail of an echo outside the window (the TX->RX leakage, the
+  gripper or source container above the rim; the table or the bottom seen through oil beyond the farthest):
+  they get P = 0 in the cost and the normalization, so the path cannot be pulled onto the window's edge.
+  Near the rim the slope is found from the allowed window's first cell (8 cm container, ``sweep-containers``
+  seed 5000: the gripper's tail just inside rim - 1 cm held the path early in the pour; pouring frames off by
+  > 2 cm 73 -> 43). Far from the radar it is found from the grid's last cell, not from the bottom + 1 cm
+  limit: an empty container's surface is its bottom, whose echo may peak just beyond that limit (a PP
+  bottom: 1.2 cm beyond), and the slope into it is the surface's own lobe.
 - ``level_filter`` (default off): the path chooses *which* echo is the surface; its refined range is then
   smoothed by a gated constant-velocity Kalman filter (:class:`radareye.track.kalman.RangeFilter`: 2 mm
   measurement noise, 0.5 m/s^2 process, 3-sigma gate, re-initialized after 10 gated frames), which rejects
@@ -347,8 +361,8 @@ class PhysicsTracker(Tracker):
         inside_container: restrict the path to ranges between the bottom and the rim
             (:func:`radareye.track.base.container_range_mask`).
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
-        edge_tails: give no reward to cells on a monotone slope into the grid's first or last range cell
-            (:func:`edge_tails`).
+        edge_tails: give no reward to cells on a monotone slope into the nearest allowed range cell or into the
+            grid's last range cell (:func:`edge_tails`).
         level_filter: smooth the refined range of the path's cell with a gated constant-velocity Kalman
             filter (:class:`radareye.track.kalman.RangeFilter`).
         history: back-pointer slots kept for :meth:`path` (ring buffer).
@@ -415,6 +429,8 @@ class PhysicsTracker(Tracker):
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
         if inside_container:
             self.mask &= container_range_mask(grid, geometry)
+        allowed_j = np.flatnonzero(self.mask.any(axis=0))
+        self._near_j = int(allowed_j[0]) if allowed_j.size else 0
         self._mask_cost = np.where(self.mask, 0.0, np.inf).astype(DP_DTYPE)
         self._mask01 = self.mask.astype(np.float32)
         self.penalty_unit = penalty_unit
@@ -458,6 +474,7 @@ class PhysicsTracker(Tracker):
         self._init_sum: np.ndarray | None = None
         self._init_count = 0
         self._init_cell: int | None = None
+        self._soft_start = False  # the start is the static period's best cell, decided by the path
         self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self.refiner.reset()
         if self.level_filter is not None:
@@ -486,14 +503,28 @@ class PhysicsTracker(Tracker):
         self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self._init_cell = flat
 
+    def _seed_static(self, cell: int) -> None:
+        """End of the static period: every allowed cell x may be the start, at the cost of a path that stayed
+        on x through the init frames, E(x) = -2 sum_t P_t(x) (each frame counted as an interior slot of the
+        path: two transitions); P_prev = 0. ``cell`` (the strongest interior peak of that sum) is the estimate
+        reported meanwhile; the path's start is the best path's predecessor of its first slot."""
+        self._e = np.where(self.mask, -2.0 * self._init_sum, np.inf).astype(DP_DTYPE)
+        self._e -= self._e.flat[int(np.argmin(self._e))]
+        self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
+        self._init_cell = cell
+        self._soft_start = True
+
     # ---- updates --------------------------------------------------------------------------------------
     def _normalized(self, power: np.ndarray) -> np.ndarray | None:
         # P = |a^H r| >= 0, so the maximum over the usable cells is the maximum of P * mask01; NaN and inf
         # anywhere propagate into it (inf * 0 = NaN), so the same reduction checks that the spectrum is usable.
         weights = self._mask01
         if self.edge_tails:
-            near, far = edge_tails(power)
-            if (near or far) and near + far < self._n_r:
+            j0 = self._near_j  # the nearest allowed range cell: the window's near edge (the rim's, or the grid's)
+            near = j0 + edge_tails(power[:, j0:])[0]
+            far = edge_tails(power)[1]
+            # (only while an allowed cell remains between the tails: else the frame would give no estimate)
+            if (near > j0 or far) and self.mask[:, near : self._n_r - far].any():
                 weights = weights.copy()
                 weights[:, :near] = 0.0
                 if far:
@@ -561,7 +592,7 @@ class PhysicsTracker(Tracker):
             self._updates.append(_INIT)
             cell = strongest_interior_peak(self._init_sum, self.mask)
             if self._init_count >= self.init_frames:
-                self._seed(cell)
+                self._seed_static(cell)
                 self._last_t = float(time_s)
             return cell, float(p.flat[cell])
         dt = float(time_s) - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
@@ -591,8 +622,9 @@ class PhysicsTracker(Tracker):
         return best, float(p.flat[best])
 
     # ---- path -----------------------------------------------------------------------------------------
-    def _backtrack(self) -> list[int]:
-        """Flat cells of slots _base.._slot of the current best path."""
+    def _backtrack(self, start: bool = False) -> list[int]:
+        """Flat cells of slots _base.._slot of the current best path; with ``start`` (only while _base is 0)
+        preceded by the cell of its phantom predecessor of slot 0 (the start)."""
         if self._slot < self._base:
             return []
         n_a, n_r, h = self._n_a, self._n_r, self.history
@@ -601,7 +633,8 @@ class PhysicsTracker(Tracker):
         code1 = self._code1.reshape(h, -1)
         code2 = self._code2.reshape(h, -1)
         win = self._win
-        for s in range(self._slot, self._base, -1):  # this loop runs over the whole ring: kept lean
+        last = self._base - 1 if start and self._base == 0 else self._base
+        for s in range(self._slot, last, -1):  # this loop runs over the whole ring: kept lean
             k = s % h
             lo, hi, ha = win[k]
             c = int(code2[k, i * n_r + j])
@@ -614,16 +647,25 @@ class PhysicsTracker(Tracker):
         return out
 
     def _commit(self, n: int) -> None:
-        cells = self._backtrack()
+        if self._base == 0 and self._soft_start:  # the start leaves the ring with slot 0: fix it now
+            cells = self._backtrack(start=True)
+            self._init_cell, cells = cells[0], cells[1:]
+            self._soft_start = False
+        else:
+            cells = self._backtrack()
         self._committed.extend(cells[:n])
         self._base += n
 
     def path(self) -> np.ndarray:
         """int64 [T, 2] (angle index, range index) of the current best path at every update so far:
         the static start cell for initialization frames, (-1, -1) for updates without an estimate."""
-        slots = self._committed + self._backtrack()
-        out = np.full((len(self._updates), 2), -1, dtype=np.int64)
         init = self._init_cell
+        if self._soft_start and self._base == 0 and self._slot >= 0:
+            cells = self._backtrack(start=True)
+            init, slots = cells[0], cells[1:]
+        else:
+            slots = self._committed + self._backtrack()
+        out = np.full((len(self._updates), 2), -1, dtype=np.int64)
         for k, s in enumerate(self._updates):
             if s >= 0:
                 cell = slots[s]
