@@ -117,3 +117,50 @@ def test_registry_and_errors(cfg):
         make_clutter("background")
     with pytest.raises(RadarEyeError, match="shape"):
         make_clutter("background", background=r).update(r[:3])
+
+
+def _fit_point_echo_reference(x, freqs_hz, range0_m, bounds_m):
+    """The point-echo fit written with the plain refinement functions of radareye.dsp.refine (Hann weights,
+    common ML range, per-antenna ML ranges kept within 1 cm of it, least-squares amplitudes)."""
+    from radareye.dsp.refine import refine_range_ml, refine_range_ml_rows
+
+    f = np.asarray(freqs_hz, dtype=np.float64)
+    w = 0.5 - 0.5 * np.cos(2.0 * np.pi * (np.arange(f.shape[0]) + 0.5) / f.shape[0])
+    xw = np.asarray(x, dtype=np.complex128) * w
+    r_common = refine_range_ml(xw, f, range0_m)
+    if bounds_m is not None and not bounds_m[0] <= r_common <= bounds_m[1]:
+        r_common = float(range0_m)
+    r_m = refine_range_ml_rows(xw, f, r_common, n_iter=2)
+    r_m = np.where(np.abs(r_m - r_common) > 0.01, r_common, r_m)
+    steer = np.exp(4j * np.pi * f[None, :] * r_m[:, None] / C)
+    amp = (np.conj(steer) * xw).sum(axis=1) / w.sum()
+    return r_common, amp[:, None] * steer
+
+
+@pytest.mark.parametrize("grid", ["uniform", "jittered"])
+def test_fast_point_echo_fit_matches_the_refine_functions(cfg, grid):
+    from radareye.dsp.clutter import fit_point_echo
+
+    rng = np.random.default_rng(5)
+    f = np.asarray(cfg.freqs_hz, dtype=np.float64)
+    if grid == "jittered":  # not a linear chirp: the fit must not rely on uniform frequencies
+        f = f + rng.uniform(-0.2, 0.2, f.shape) * (f[1] - f[0])
+    cases = [  # (range of the echo, angle, start, bounds)
+        (0.2513, 0.0, 0.25, (0.24, 0.26)),
+        (0.2137, 0.4, 0.215, None),  # off axis: per-antenna ranges differ by mm
+        (0.2600, 0.0, 0.24, (0.235, 0.245)),  # the fit leaves the bounds: back to the start
+    ]
+    for r_true, angle, r0, bounds in cases:
+        d = cfg.wavelength_m / 2
+        m = np.arange(cfg.num_rx)[:, None]
+        x = 0.7j * np.exp(2j * np.pi * f[None, :] * (2 * r_true / C - m * d * math.sin(angle) / C))
+        x = x + np.exp(2j * np.pi * f[None, :] * 2 * 0.04 / C) * 3.0  # leakage far away
+        x = x + 0.05 * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+        r_ref, model_ref = _fit_point_echo_reference(x, f, r0, bounds)
+        r_fast, model_fast = fit_point_echo(x, f, r0, bounds)
+        assert abs(r_fast - r_ref) < 1e-10
+        assert np.max(np.abs(model_fast - model_ref)) < 1e-8 * np.max(np.abs(model_ref))
+        if bounds is not None and not bounds[0] <= r_true <= bounds[1]:
+            assert r_fast == r0
+        else:
+            assert abs(r_fast - r_true) < 2e-3

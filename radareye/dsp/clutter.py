@@ -118,30 +118,40 @@ class _PointEchoFitter:
             bs = int(math.ceil(math.sqrt(k)))
             nb = int(math.ceil(k / bs))
             da = float(wr[1] - wr[0])
-            self._a_block = wr[0] + da * bs * np.arange(nb)  # [nb] phase slope at each block start
-            self._a_off = da * np.arange(bs)  # [bs] offset within a block
+            a_block = wr[0] + da * bs * np.arange(nb)  # [nb] phase slope at each block start
+            a_off = da * np.arange(bs)  # [bs] offset within a block
             self._nb, self._bs = nb, bs
+            # j x slopes: kernel exp(j a_k R) and steering exp(j (k_mean - a_k) R) of sample k = i * bs + l
+            self._ja_block, self._ja_off = 1j * a_block, 1j * a_off
+            self._js_block, self._js_off = 1j * (self._k_mean - a_block), -1j * a_off
 
-    def _outer_exp(self, r: np.ndarray, a_block: np.ndarray, a_off: np.ndarray) -> np.ndarray:
-        """exp(j (a_block[i] + a_off[l]) r_n) for r [n] as [n, K] (uniform grid: sample k = i * bs + l)."""
-        p = np.exp(1j * (r[:, None] * a_block[None, :]))  # [n, nb]
-        q = np.exp(1j * (r[:, None] * a_off[None, :]))  # [n, bs]
+    def _outer_exp(self, r: np.ndarray, ja_block: np.ndarray, ja_off: np.ndarray) -> np.ndarray:
+        """exp((ja_block[i] + ja_off[l]) r_n) for r [n] as [n, K] (uniform grid: sample k = i * bs + l)."""
+        p = np.exp(np.multiply.outer(r, ja_block))  # [n, nb]
+        q = np.exp(np.multiply.outer(r, ja_off))  # [n, bs]
         e = (p[:, :, None] * q[:, None, :]).reshape(r.shape[0], self._nb * self._bs)
         return e[:, : self.k] if e.shape[1] != self.k else e
+
+    def kernel1(self, r: float) -> np.ndarray:
+        """exp(-j 4 pi fc_k R / c) for one range R [m]: complex128 [K]."""
+        if not self._uniform:
+            return np.exp(self._ja * r)
+        e = (np.exp(self._ja_block * r)[:, None] * np.exp(self._ja_off * r)).ravel()
+        return e[: self.k] if e.shape[0] != self.k else e
 
     def kernel(self, r_m: np.ndarray) -> np.ndarray:
         """exp(-j 4 pi fc_k R_n / c) for ranges r_m [n]: complex128 [n, K]."""
         r = np.asarray(r_m, dtype=np.float64)
         if not self._uniform:
             return np.exp(self._ja[None, :] * r[:, None])
-        return self._outer_exp(r, self._a_block, self._a_off)
+        return self._outer_exp(r, self._ja_block, self._ja_off)
 
     def steering(self, r_m: np.ndarray) -> np.ndarray:
         """exp(+j 4 pi f_k R_n / c) (uncentred frequencies) for ranges r_m [n]: complex128 [n, K]."""
         r = np.asarray(r_m, dtype=np.float64)
         if not self._uniform:
             return np.exp(-self._ja[None, :] * r[:, None]) * np.exp(1j * self._k_mean * r)[:, None]
-        return self._outer_exp(r, self._k_mean - self._a_block, -self._a_off)
+        return self._outer_exp(r, self._js_block, self._js_off)
 
     def fit(
         self, x: np.ndarray, range0_m: float, bounds_m: tuple[float, float] | None
@@ -156,7 +166,7 @@ class _PointEchoFitter:
         # common range: Newton on J(R) (refine_range_ml, 6 steps)
         r = float(range0_m)
         for _ in range(6):
-            s = xv @ np.exp(self._ja * r)  # [rx * 3]: X, dX/dR, d2X/dR2 of each antenna at r
+            s = xv @ self.kernel1(r)  # [rx * 3]: X, dX/dR, d2X/dR2 of each antenna at r
             sl = s.tolist()
             g = h = 0.0  # dJ/dR = 2 Re sum_m conj(X) X', d2J/dR2 = 2 Re sum_m (|X'|^2 + conj(X) X'')
             for i in range(0, 3 * n_rx, 3):
@@ -181,7 +191,7 @@ class _PointEchoFitter:
         r_m = [r_common] * n_rx
         for it in range(2):
             if it == 0:
-                sl = (xv @ np.exp(self._ja * r_common)).tolist()
+                sl = (xv @ self.kernel1(r_common)).tolist()
             else:
                 kern = self.kernel(np.array(r_m))  # [rx, K]
                 sl = np.matmul(xv.reshape(n_rx, 3, self.k), kern[:, :, None]).ravel().tolist()
@@ -380,6 +390,12 @@ class SurfaceExcludingBackground(ClutterFilter):
         self._e = (
             hann[:, None] * np.exp(-4j * np.pi * self.freqs_hz[:, None] * self._ranges[None, :] / C_M_PER_S)
         ).astype(np.complex64)
+        rg = self._ranges
+        self._step_m = float(rg[1] - rg[0]) if rg.shape[0] > 1 else self.gate_m
+        #: search ranges outside the rim's guard (all when no rim is given), bool [n_search]
+        self._off_rim = np.ones(rg.shape[0], dtype=bool)
+        if self.rim_range_m is not None:
+            self._off_rim = np.abs(rg - self.rim_range_m) > self.rim_guard_m
         self.reset()
 
     def reset(self) -> None:
@@ -398,15 +414,20 @@ class SurfaceExcludingBackground(ClutterFilter):
         sum_m |A_m|^2 (sum w)^2."""
         return float(amp.real @ amp.real + amp.imag @ amp.imag) * self._peak_scale
 
+    @staticmethod
+    def _local_max(prof: np.ndarray) -> np.ndarray:
+        """Local maxima of a profile [n] (end points count when not below their neighbour): bool [n]."""
+        peak = np.ones(prof.shape[0], dtype=bool)
+        peak[1:] = prof[1:] >= prof[:-1]
+        peak[:-1] &= prof[:-1] >= prof[1:]
+        return peak
+
     def _fit_surface(self, e: np.ndarray) -> np.ndarray:
         e_prof = e.astype(np.complex64) @ self._e
         prof = (np.abs(e_prof) ** 2).sum(axis=0)
         rg = self._ranges
-        step = float(rg[1] - rg[0]) if rg.shape[0] > 1 else self.gate_m
-        # local maxima of the profile (end points count when not below their neighbour)
-        peak = np.ones(rg.shape[0], dtype=bool)
-        peak[1:] &= prof[1:] >= prof[:-1]
-        peak[:-1] &= prof[:-1] >= prof[1:]
+        step = self._step_m
+        peak = self._local_max(prof)
         prev = self.surface_range_m
         if math.isfinite(prev):
             # tracking: the strongest peak within the gate; none there: start from the last range
@@ -415,9 +436,7 @@ class SurfaceExcludingBackground(ClutterFilter):
             bounds = (prev - self.gate_m - step, prev + self.gate_m + step)
         else:
             # acquisition: the strongest peak in the window, the rim's left out
-            cand = peak.copy()
-            if self.rim_range_m is not None:
-                cand &= np.abs(rg - self.rim_range_m) > self.rim_guard_m
+            cand = peak & self._off_rim
             i = int(np.argmax(np.where(cand, prof, -1.0))) if cand.any() else int(np.argmax(prof))
             start = float(rg[i])
             bounds = (start - 1.5 * step, start + 1.5 * step)
@@ -427,29 +446,25 @@ class SurfaceExcludingBackground(ClutterFilter):
         # and refit the surface without it (alternating, ``n_interferer_passes`` times).
         p_surf = p_here = self._peak_power(amp)
         for _ in range(self.n_interferer_passes):
-            rest = e - model
             prof_r = (np.abs(e_prof - model.astype(np.complex64) @ self._e) ** 2).sum(axis=0)
-            pk = np.ones(rg.shape[0], dtype=bool)
-            pk[1:] &= prof_r[1:] >= prof_r[:-1]
-            pk[:-1] &= prof_r[:-1] >= prof_r[1:]
-            pk &= (np.abs(rg - r_fit) > 2.0 * step) & (np.abs(rg - r_fit) <= self.interferer_span_m)
-            if not pk.any():
+            dist = np.abs(rg - r_fit)
+            pk = self._local_max(prof_r) & (dist > 2.0 * step) & (dist <= self.interferer_span_m)
+            vals = np.where(pk, prof_r, -1.0)
+            k = int(np.argmax(vals))
+            if not pk[k]:  # no candidate peak
                 break
-            k = int(np.argmax(np.where(pk, prof_r, -1.0)))
             if prof_r[k] < self.interferer_ratio * p_surf:
                 break
             g0 = float(rg[k])
-            _, g_model, _, _ = fit(rest, g0, (g0 - 1.5 * step, g0 + 1.5 * step))
+            _, g_model, _, _ = fit(e - model, g0, (g0 - 1.5 * step, g0 + 1.5 * step))
             r_fit, model, steer, amp = fit(e - g_model, r_fit, bounds)
             p_here = self._peak_power(amp)
         self.surface_range_m = r_fit
         self._steer = steer
         # Re-acquisition: another peak in the window much stronger than the tracked one for a few frames
         # means the fit lost the surface (e.g. swapped to an echo crossing it): search anew next frame.
-        pk_all = peak & (np.abs(rg - r_fit) > 2.0 * step)
-        if self.rim_range_m is not None:
-            pk_all &= np.abs(rg - self.rim_range_m) > self.rim_guard_m
-        p_other = float(np.max(np.where(pk_all, prof, -1.0))) if pk_all.any() else -1.0
+        pk_all = peak & (np.abs(rg - r_fit) > 2.0 * step) & self._off_rim
+        p_other = float(np.max(np.where(pk_all, prof, -1.0)))  # -1 when there is no other peak
         self._n_weaker = self._n_weaker + 1 if p_other > self.reacquire_ratio * p_here else 0
         if self._n_weaker >= self.reacquire_frames:
             self.surface_range_m = math.nan
@@ -467,8 +482,12 @@ class SurfaceExcludingBackground(ClutterFilter):
             self._b = np.zeros_like(r)
         s_hat = self._fit_surface(r - self._b)
         self.surface_model = s_hat
-        self._b += self.alpha * (r - s_hat - self._b)
-        return (r - self._b).astype(np.complex64)
+        d = r - s_hat  # b <- b + alpha (r - s_hat - b), in place
+        d -= self._b
+        d *= self.alpha
+        self._b += d
+        out = r - self._b
+        return out.astype(np.complex64)
 
 
 # ---------------------------------------------------------------------------------------------------------
