@@ -34,6 +34,7 @@ OPTION_SETS = [
     {"init_frames": 0, "q": 3},
     {"q": 7, "w": 2.0, "penalty_unit": "cell"},
     {"init_frames": 0, "max_flow_ml_per_s": 20.0, "monotone": True, "slosh_cells": 1},
+    {"monotone": "auto", "max_flow_ml_per_s": None, "opening_window": False},
 ]
 
 
@@ -161,6 +162,33 @@ def test_monotone_forbids_falling_level() -> None:
     assert ef.bin[1] >= 37
     assert em.bin[1] <= 10
     assert (np.diff(mono.path()[:, 1]) <= 0).all()
+
+
+def test_auto_monotone_engages_once_the_level_has_risen() -> None:
+    """monotone='auto': free before the pour (an echo moving away is followed), monotone once the estimate
+    has risen AUTO_RISE_M above the start (then a fall is refused)."""
+    from radareye.track.physics import AUTO_RISE_M
+
+    grid = AoaTofGrid(np.array([0.0]), np.linspace(0.20, 0.30, 41))
+    rise = int(np.ceil(AUTO_RISE_M / grid.range_step_m))
+    opts = dict(init_frames=0, opening_window=False, max_flow_ml_per_s=None, refine=None)
+    j = np.arange(41)
+
+    def run(centres: list[int]) -> tuple[PhysicsTracker, LevelEstimate]:
+        tr = PhysicsTracker(grid, GEO, monotone="auto", **opts)
+        tr.reset(LevelEstimate(float("nan"), bin=(0, 20)))
+        est = None
+        for t, c in enumerate(centres):
+            est = tr.update(Spectrum(np.exp(-0.5 * ((j - c) / 3.0) ** 2)[None, :], grid, None, t, 0.02 * t))
+        return tr, est
+
+    tr, est = run([20 + k for k in range(15)])  # level falls from the start: not filling, followed
+    assert not tr.monotone_now and est.bin[1] >= 33
+    up = [20 - k for k in range(rise + 2)]  # rises by more than AUTO_RISE_M, then falls again
+    tr, est = run(up + [up[-1] + k for k in range(1, 15)])  # the echo ends at cell up[-1] + 14 (> 20)
+    assert tr.monotone_now and est.bin[1] <= 20  # the level never falls below the start again
+    with pytest.raises(ValueError, match="monotone"):
+        PhysicsTracker(grid, GEO, monotone="sometimes")
 
 
 def test_candidates_feed_the_same_dp_and_give_the_candidates_range() -> None:

@@ -217,7 +217,12 @@ def make_tracker(name: str, grid: AoaTofGrid, geometry: MountGeometry, **options
     return tracker
 
 
-register_tracker("physics", "radareye.track.physics:PhysicsTracker", "min-cost AoA-ToF path with physics priors")
+register_tracker(
+    "physics",
+    "radareye.track.physics:PhysicsTracker",
+    "min-cost AoA-ToF path with physics priors",
+    monotone="auto",
+)
 register_tracker(
     "physics-paper",
     "radareye.track.physics:PhysicsTracker",

@@ -24,7 +24,7 @@ from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.track.base import Tracker, container_range_mask, opening_mask, spectrum_usable
 from radareye.track.kalman import RangeFilter
-from radareye.track.physics import penalty_weights
+from radareye.track.physics import auto_rise_cells, penalty_weights
 from radareye.track.refine import RangeRefiner
 
 
@@ -124,7 +124,7 @@ class LiteralPhysicsTracker(Tracker):
         init_frames: int = 10,
         max_flow_ml_per_s: float | None = 150.0,
         rate_margin_cm_per_s: float = 2.0,
-        monotone: bool = False,
+        monotone: bool | str = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
         inside_container: bool = True,
@@ -152,6 +152,7 @@ class LiteralPhysicsTracker(Tracker):
             area = math.pi * geometry.container_radius_m**2
             self.max_rate_m_per_s = max_flow_ml_per_s * 1e-6 / area + rate_margin_cm_per_s / 100.0
         self.monotone, self.slosh_cells = monotone, slosh_cells
+        self._rise_cells = auto_rise_cells(grid)
         self.opening_window = opening_window
         self.edge_tails = edge_tails
         self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
@@ -191,6 +192,7 @@ class LiteralPhysicsTracker(Tracker):
         self._init_n = 0
         self._start: tuple[int, int] | None = None
         self._soft = False  # the start is the best path's predecessor of slot 0 (after a static period)
+        self._filling = False
         self._prev = [[0.0] * n_r for _ in range(n_a)]
         start = self._initial_cell(initial)
         if start is not None:
@@ -273,6 +275,7 @@ class LiteralPhysicsTracker(Tracker):
         self._times.append(self._times[-1] + dt)
         max_cells = cumulative_allowance_cells(self.max_rate_m_per_s, self._times, step)
         half = (self.q - 1) // 2
+        mono = self.monotone is True or (self.monotone == "auto" and self._filling)
         e_new = [[math.inf] * n_r for _ in range(n_a)]
         bp = [[(-1, -1)] * n_r for _ in range(n_a)]
         for i2 in range(n_a):
@@ -282,7 +285,7 @@ class LiteralPhysicsTracker(Tracker):
                 for i1 in range(max(0, i2 - half), min(n_a, i2 + half + 1)):
                     for j1 in range(max(0, j2 - half), min(n_r, j2 + half + 1)):
                         di, dj = i2 - i1, j2 - j1
-                        if not allowed(di, dj, self.q, max_cells, self.monotone, self.slosh_cells):
+                        if not allowed(di, dj, self.q, max_cells, mono, self.slosh_cells):
                             continue
                         c = self._e[i1][j1] + transition_cost(
                             self._prev[i1][j1], p[i2][j2], di, dj, 1.0, self._a, self._b
@@ -294,6 +297,8 @@ class LiteralPhysicsTracker(Tracker):
             e_new = [[-p[i][j] if self.mask[i, j] else math.inf for j in range(n_r)] for i in range(n_a)]
             finite = [(e_new[i][j], i, j) for i in range(n_a) for j in range(n_r) if self.mask[i, j]]
         _, bi, bj = min(finite)
+        if self.monotone == "auto" and not self._filling and self._start is not None:
+            self._filling = bj <= self._start[1] - self._rise_cells
         self._bps.append(bp)
         self._updates.append(len(self._bps) - 1)
         self._e, self._prev, self._last_t = e_new, p, t

@@ -62,9 +62,14 @@ Beyond the paper (each an option; ``physics-paper`` in the registry turns them a
   2 cm/s) for slosh and ripple. Enforced exactly below the grid step by :class:`RateAllowance` (range moves
   are allowed on a schedule that totals v * tau over any time tau). The path may lag a fast slosh by a few
   cells; the refinement climbs to the lobe's peak from there, so the reported level follows.
-- ``monotone`` (default off): while filling, the level does not fall, so a transition may move the range
-  (away from the radar) by at most ``slosh_cells`` cells (default 0: only sub-cell slosh, which the sub-bin
-  refinement follows). A per-transition tolerance, not cumulative. Only valid for filling captures.
+- ``monotone`` (class default off; the registered ``physics`` tracker uses ``"auto"``): while filling, the
+  level does not fall, so a transition may move the range (away from the radar) by at most ``slosh_cells``
+  cells (default 0: only sub-cell slosh, which the sub-bin refinement follows). A per-transition tolerance,
+  not cumulative. Only valid for filling captures. ``"auto"`` engages it once the estimate has risen
+  :data:`AUTO_RISE_M` (1 cm) above the start, so a path that started on a wrong, higher echo (a rim that
+  outshines the empty bottom) can still fall to the surface before the pour. Measured: quick suite pour max
+  2.15 -> 1.71 cm; independent +6 dB interferer pour median 1.70 -> 1.02 cm; an 8 cm container 0.68 ->
+  0.77 cm median (always-on: 4.89 cm, stuck on the rim).
 - ``opening_window`` (default on): the surface echo comes from inside the container's opening: cells whose
   direction at their range falls outside it (:func:`radareye.track.base.opening_mask`) are unreachable.
 - ``inside_container`` (default on): the surface lies between the bottom and the rim, so ranges beyond the
@@ -179,6 +184,16 @@ class RateAllowance:
         before = math.floor(self._acc + 1e-9)
         self._acc += self.rate * max(float(dt_s), 0.0) / self.step
         return math.floor(self._acc + 1e-9) - before
+
+
+#: ``monotone="auto"``: level rise [m] above the start cell after which filling is taken to have begun.
+AUTO_RISE_M = 0.01
+
+
+def auto_rise_cells(grid: AoaTofGrid) -> int:
+    """Range cells of :data:`AUTO_RISE_M` on ``grid`` (at least one)."""
+    step = abs(grid.range_step_m) if grid.ranges_m.shape[0] > 1 else math.inf
+    return max(1, math.ceil(AUTO_RISE_M / step)) if math.isfinite(step) else 1
 
 
 def neighbourhood(q: int, max_cells: int | None, monotone: bool, slosh_cells: int) -> tuple[int, int, int]:
@@ -383,7 +398,7 @@ class PhysicsTracker(Tracker):
         init_frames: int = 10,
         max_flow_ml_per_s: float | None = 150.0,
         rate_margin_cm_per_s: float = 2.0,
-        monotone: bool = False,
+        monotone: bool | str = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
         inside_container: bool = True,
@@ -408,7 +423,10 @@ class PhysicsTracker(Tracker):
         self.init_frames = int(init_frames)
         self.max_flow_ml_per_s = max_flow_ml_per_s
         self.rate_margin_cm_per_s = float(rate_margin_cm_per_s)
-        self.monotone = bool(monotone)
+        if monotone not in (True, False, "auto"):
+            raise ValueError(f"monotone must be true, false or 'auto', got {monotone!r}")
+        self.monotone = monotone if monotone == "auto" else bool(monotone)
+        self._rise_cells = auto_rise_cells(grid)
         self.slosh_cells = int(slosh_cells)
         self.opening_window = bool(opening_window)
         self.inside_container = bool(inside_container)
@@ -475,6 +493,7 @@ class PhysicsTracker(Tracker):
         self._init_count = 0
         self._init_cell: int | None = None
         self._soft_start = False  # the start is the static period's best cell, decided by the path
+        self._filling = False  # monotone='auto': filling detected (the level rose AUTO_RISE_M above the start)
         self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
         self.refiner.reset()
         if self.level_filter is not None:
@@ -598,7 +617,7 @@ class PhysicsTracker(Tracker):
         dt = float(time_s) - self._last_t if math.isfinite(self._last_t) else self.frame_period_s
         if not (math.isfinite(dt) and dt > 0):
             dt = self.frame_period_s
-        lo, hi, ha = neighbourhood(self.q, self._allowance.cells(dt), self.monotone, self.slosh_cells)
+        lo, hi, ha = neighbourhood(self.q, self._allowance.cells(dt), self.monotone_now, self.slosh_cells)
         m, code1, code2 = self._minplus.step(self._e - self._prev, lo, hi, ha)
         e = np.subtract(m, p, out=m)
         e += self._mask_cost
@@ -619,7 +638,15 @@ class PhysicsTracker(Tracker):
         self._e, self._prev = e, p
         self._last_t = float(time_s)
         self._updates.append(slot)
+        if self.monotone == "auto" and not self._filling and self._init_cell is not None:
+            self._filling = best % self._n_r <= self._init_cell % self._n_r - self._rise_cells
         return best, float(p.flat[best])
+
+    @property
+    def monotone_now(self) -> bool:
+        """Whether the monotone constraint applies to the next transition (``monotone='auto'``: once the
+        estimate has risen :data:`AUTO_RISE_M` above the start, i.e. the pour has begun)."""
+        return self.monotone is True or (self.monotone == "auto" and self._filling)
 
     # ---- path -----------------------------------------------------------------------------------------
     def _backtrack(self, start: bool = False) -> list[int]:
