@@ -162,8 +162,8 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason="physics tracker follows a +6 dB interferer at 14 deg while its range crosses the surface's within a "
-    "range bin (pouring median 1.5 cm, p95 7.3 cm; it locks again <0.5 s after the pour); a spectral tracker "
-    "cannot split echoes inside one bin (issue #10)",
+    "range bin (pouring median 1.02 cm with monotone='auto', p95 5.7 cm; it locks again <0.5 s after the pour); "
+    "a spectral tracker cannot split echoes inside one bin (issue #10)",
 )
 def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-14deg")
