@@ -198,12 +198,6 @@ def test_strong_leakage_under_the_exact_contract(runs: _Runs) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="exact contract, leakage +11 dB over the surface: the grid now starts two bins beyond the leakage "
-    "and the adaptive filter learns it, but its sidelobes still pull the static level: median 2.1 cm, p95 3.9 cm "
-    "(was 1.6 / 17 cm with the path on the window's first cell)",
-)
 def test_static_after_pour_with_strong_leakage(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-leakage-8000")
     s = _stats(level, truth, synth.settled_static(pouring))

@@ -164,3 +164,29 @@ def test_fast_point_echo_fit_matches_the_refine_functions(cfg, grid):
             assert r_fast == r0
         else:
             assert abs(r_fast - r_true) < 2e-3
+
+
+def test_adaptive_freezes_on_a_still_surface_so_it_does_not_absorb_it(cfg):
+    """A surface that stays still for seconds next to a strong static echo (a TX->RX leakage whose tail
+    reaches the window): the background stops learning once the fitted surface has not moved for
+    ``freeze_after_frames`` frames, so the surface stays in the output at full strength. (The drift it
+    prevents is shown end to end by tests/test_acceptance_accuracy.py::test_static_after_pour_with_strong_leakage:
+    2.1 cm static median without the freeze, 0.02 cm with it.)"""
+    static = echo(cfg, 0.10, 0.0, 12.0) + echo(cfg, 0.20, 0.15, 0.3j)
+    s = echo(cfg, 0.25, 0.0, np.exp(0.4j))
+    rng = np.random.default_rng(5)
+    frames = [
+        static + s + 0.05 * (rng.standard_normal(s.shape) + 1j * rng.standard_normal(s.shape)) for _ in range(400)
+    ]
+    a = echo(cfg, 0.25)
+
+    def kept(flt) -> float:  # surface amplitude left in the last output, relative to the truth
+        out = [flt.update(r) for r in frames][-1]
+        return abs(np.vdot(a, out)) / abs(np.vdot(a, s))
+
+    frozen = make_clutter("adaptive", cfg, GEO)
+    assert kept(frozen) > 0.9
+    assert frozen.still_frames > frozen.freeze_after_frames
+    # and it learns again as soon as the surface moves
+    frozen.update(static + echo(cfg, 0.245, 0.0, np.exp(0.4j)))
+    assert frozen.still_frames == 0
