@@ -3,12 +3,22 @@
 from __future__ import annotations
 
 import os
+import socket
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = Path(os.environ.get("RADAREYE_FIXTURES", REPO.parent / "shared" / "fixtures"))
+
+
+def free_udp_port(ip: str = "127.0.0.1") -> int:
+    """A UDP port on the loopback address ``ip`` that was free a moment ago (for emulator tests)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind((ip, 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
 
 
 def fixture_path(relative: str) -> Path:

@@ -14,17 +14,9 @@ from radareye.hw import dca1000 as d
 from radareye.hw.emulators import Dca1000Emulator
 from radareye.hw.pcap import read_udp
 from radareye.io.replay import decode_frame
-from tests.conftest import REPO, fixture_path
+from tests.conftest import REPO, fixture_path, free_udp_port
 
 DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
-
-
-def free_udp_port(ip: str = "127.0.0.1") -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind((ip, 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 # ---- wire formats and the real pcaps -------------------------------------------------------------------

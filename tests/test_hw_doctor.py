@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 from types import SimpleNamespace
 
 import pytest
@@ -11,7 +10,7 @@ import pytest
 from radareye.hw import dca1000 as d
 from radareye.hw.doctor import FAIL, PASS, SKIP, read_rmem_max, run_doctor
 from radareye.hw.emulators import Dca1000Emulator, Iwr6843CliEmulator
-from tests.conftest import REPO
+from tests.conftest import REPO, free_udp_port
 
 pytest.importorskip("serial")
 if not hasattr(os, "openpty"):
@@ -19,14 +18,6 @@ if not hasattr(os, "openpty"):
 
 DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
 HOST, BOARD = "127.0.0.1", "127.0.0.2"
-
-
-def free_udp_port(ip: str = HOST) -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind((ip, 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import os
-import socket
 import warnings
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from radareye.hw.emulators import Dca1000Emulator, Iwr6843CliEmulator, linked_em
 from radareye.hw.live import Iwr6843Session, IWR6843Source, LiveOptions, NoLvdsDataError
 from radareye.hw.record import record
 from radareye.io.replay import PartialCaptureWarning, ReplaySource, encode_frame
-from tests.conftest import REPO
+from tests.conftest import REPO, free_udp_port
 
 pytest.importorskip("serial")
 if not hasattr(os, "openpty"):
@@ -29,14 +28,6 @@ DEFAULT_CFG = REPO / "radareye" / "data" / "iwr6843_level.cfg"
 HOST, BOARD = "127.0.0.1", "127.0.0.2"
 N_FRAMES = 12
 PAYLOAD = d.MAX_PAYLOAD_BYTES
-
-
-def free_udp_port(ip: str = HOST) -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind((ip, 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,6 @@ without a factory here fails the test)."""
 from __future__ import annotations
 
 import os
-import socket
 from collections.abc import Callable
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from radareye.config import default_config
 from radareye.io.conformance import check_source
 from radareye.io.registry import SOURCES, load_source_class
 from radareye.io.replay import encode_frame
+from tests.conftest import fixture_path, free_udp_port
 
 HOST, BOARD = "127.0.0.1", "127.0.0.2"
 
@@ -30,14 +30,6 @@ def _capture(d: Path, n: int = 6) -> bytes:
     (d / "capture.cfg").write_text(cfg.to_cfg())
     (d / "capture.bin").write_bytes(data)
     return data
-
-
-def _free_port(ip: str) -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind((ip, 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def _replay(tmp: Path):
@@ -68,7 +60,7 @@ def _iwr6843(tmp: Path):
     from radareye.hw.live import LiveOptions
 
     cfg = default_config()
-    ports = _free_port(HOST), _free_port(HOST)
+    ports = free_udp_port(HOST), free_udp_port(HOST)
     cli, board = linked_emulators(_capture(tmp), BOARD, ports[0], HOST, ports[1], cfg.bytes_per_frame, 0.002)
     board.start()
     cli.start()
@@ -83,7 +75,6 @@ def _iwr6843_tlv(tmp: Path):
     if not hasattr(os, "openpty"):
         pytest.skip("the CLI emulator needs POSIX pseudo-terminals")
     from radareye.hw.emulators import Iwr6843CliEmulator
-    from tests.conftest import fixture_path
 
     stream = fixture_path("uart_tlv/xwr68xx_processed_stream_2019_12_04T21_44_51_663.dat").read_bytes()
     emu = Iwr6843CliEmulator(data_stream=stream).start()
