@@ -589,7 +589,7 @@ def _quant_time_s(us: float) -> float:
     return round(us * 1e-6 / TIME_LSB_S) * TIME_LSB_S
 
 
-def _tokenize(text: str, path: str) -> list[CfgLine]:
+def _tokenize(text: str) -> list[CfgLine]:
     lines = []
     for n, raw in enumerate(text.splitlines(), start=1):
         stripped = raw.strip()
@@ -624,7 +624,7 @@ def parse_cfg(path: str | Path, device: str | None = None) -> RadarConfig:
 def parse_cfg_text(text: str, source: str = "<string>", device: str | None = None) -> RadarConfig:
     """Parse .cfg text; ``source`` names it in error messages. See :func:`parse_cfg`."""
     path = source
-    lines = _tokenize(text, path)
+    lines = _tokenize(text)
     if not lines:
         raise ConfigError(path, 0, "", "empty configuration")
     if "\x00" in text:
