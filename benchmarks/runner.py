@@ -204,7 +204,8 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
             kw = dict(pipe_kw)
             if trk_kw:
                 kw["tracker_options"] = trk_kw
-            pipelines.append(Pipeline(cfg, geometry, tracker=name, **kw))
+            tracker_name, _, stage = name.partition("+")  # "physics+esprit": a measurement stage in front
+            pipelines.append(Pipeline(cfg, geometry, tracker=tracker_name, measure=stage or None, **kw))
         except Exception as exc:  # this tracker cannot run here (e.g. no trained model): record, go on
             pipelines.append(None)
             errors[k] = f"{type(exc).__name__}: {exc}"
@@ -586,15 +587,22 @@ class Progress:
 
 
 def resolve_trackers(requested: Sequence[str]) -> tuple[list[str], dict[str, str]]:
-    """Split requested tracker names into the registered ones and ``{name: why skipped}`` for the rest."""
+    """Split requested tracker names into the registered ones and ``{name: why skipped}`` for the rest.
+
+    ``TRACKER+STAGE`` (e.g. ``physics+esprit``) names a tracker behind a surface-measurement stage of
+    :mod:`radareye.measure`; both parts must be registered."""
+    from radareye.measure.base import STAGES
     from radareye.track.base import TRACKERS
 
     ok, skipped = [], {}
     for name in requested:
-        if name in TRACKERS:
-            ok.append(name)
+        tracker, plus, stage = name.partition("+")
+        if tracker not in TRACKERS:
+            skipped[name] = f"tracker {tracker!r} is not registered (known: {', '.join(TRACKERS)})"
+        elif plus and stage not in STAGES:
+            skipped[name] = f"measurement stage {stage!r} is not registered (known: {', '.join(STAGES)})"
         else:
-            skipped[name] = f"tracker {name!r} is not registered (known: {', '.join(TRACKERS)})"
+            ok.append(name)
     return ok, skipped
 
 

@@ -38,9 +38,10 @@ class Pipeline:
         geometry: the mount (range -> level, default grid).
         tracker: a registered tracker name (:data:`radareye.track.base.TRACKERS`) or a built tracker on
             ``grid``.
-        clutter: ``None``/``"none"`` (no suppression), a :data:`radareye.dsp.clutter.CLUTTER_FILTERS` name
+        clutter: ``"auto"`` (default: ``"adaptive"`` without a measurement stage, ``"none"`` with one),
+            ``None``/``"none"`` (no suppression), a :data:`radareye.dsp.clutter.CLUTTER_FILTERS` name
             (options in ``clutter_options``) or a built filter with ``update(r) -> r``. Default
-            ``"adaptive"`` (the surface-excluding background: learns rim, table and leakage, never the
+            ``"adaptive"`` without a stage (the surface-excluding background: learns rim, table and leakage, never the
             surface; on the simulated pours 0.26 cm median while pouring with it against 1.3 cm without), the
             same default as ``radareye track``.
         grid: the AoA-ToF grid; default :func:`radareye.dsp.beamform.default_grid` for ``geometry``.
@@ -49,6 +50,11 @@ class Pipeline:
             rectangular window's -13 dB, so a strong interferer two bins away no longer reshapes the surface's
             peak; the price is a main lobe twice as wide) or ``"none"``.
         clutter_options: keyword options of the clutter filter (when ``clutter`` is a name).
+        measure: a surface-measurement stage (:data:`radareye.measure.STAGES` name, e.g. ``"esprit"``) between
+            beamforming and the tracker (:class:`radareye.measure.driver.MeasuredTracker`); None: the tracker
+            works on the spectrum. With a stage the clutter default is ``"none"`` (the stage models the static
+            clutter itself).
+        measure_options: keyword options of the stage (when ``measure`` is given).
 
     Attributes:
         last_spectrum: the :class:`Spectrum` of the last processed frame (None after a skipped one).
@@ -59,15 +65,19 @@ class Pipeline:
         cfg: RadarConfig,
         geometry: MountGeometry,
         tracker: str | Tracker = "physics",
-        clutter: str | ClutterFilter | None = "adaptive",
+        clutter: str | ClutterFilter | None = "auto",
         grid: AoaTofGrid | None = None,
         tracker_options: dict[str, Any] | None = None,
         window: str = "hann",
         clutter_options: dict[str, Any] | None = None,
+        measure: str | None = None,
+        measure_options: dict[str, Any] | None = None,
     ) -> None:
         self.cfg = cfg
         self.geometry = geometry
         self.grid = grid if grid is not None else default_grid(cfg, geometry)
+        if isinstance(clutter, str) and clutter == "auto":
+            clutter = "none" if measure else "adaptive"
         if clutter is None or clutter == "none":
             self.clutter: ClutterFilter | None = None
         elif isinstance(clutter, str):
@@ -81,6 +91,12 @@ class Pipeline:
             if tracker.grid.shape != self.grid.shape:
                 raise ValueError(f"tracker built for grid {tracker.grid.shape}, pipeline grid is {self.grid.shape}")
             self.tracker = tracker
+        if measure:
+            from radareye.measure.base import make_stage
+            from radareye.measure.driver import MeasuredTracker
+
+            stage = make_stage(measure, cfg, self.grid, geometry, **(measure_options or {}))
+            self.tracker = MeasuredTracker(stage, self.tracker)
         self.tracker.set_waveform(cfg.freqs_hz, self.beamformer.spacing_m)
         self.last_spectrum: Spectrum | None = None
         self.frames_skipped = 0

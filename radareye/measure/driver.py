@@ -30,7 +30,7 @@ import numpy as np
 
 from radareye.dsp.types import Spectrum
 from radareye.estimate import LevelEstimate
-from radareye.measure.base import MeasureStage, candidates_to_arrays, surface_candidate
+from radareye.measure.base import Candidate, MeasureError, MeasureStage, candidates_to_arrays, surface_candidate
 from radareye.track.base import level_cm_from_range, range_m_from_level
 
 
@@ -42,15 +42,42 @@ class MeasuredTracker:
         tracker: a built tracker on the spectra's grid (:func:`radareye.track.base.make_tracker`).
         pre_frames: frames of the pre-pour scene the static model is learned from (0: no static model).
         refine_window_m: how far a candidate may be from a spectrum tracker's estimate to refine it [m].
+        rim_guard_m: with the container height known, candidates of the pre-pour frames within this distance
+            of the rim's range sqrt((H - h)^2 + a^2) are not offered to the tracker: the rim is often the
+            strongest echo of an empty container and would start the path (a container filled to within
+            ~1 cm of its rim before the capture starts is then not found until it moves) [m].
+        beyond_bottom_m: candidates farther than the radar height plus this are never offered (a level below
+            the bottom; allows for an error of the given radar height) [m].
+        coast_frames: frames in a row without any candidate for which the last estimate is repeated (at zero
+            confidence) before the tracker itself decides (NaN with no candidates).
     """
 
-    def __init__(self, stage: MeasureStage, tracker: Any, pre_frames: int = 10, refine_window_m: float = 0.02):
+    def __init__(
+        self,
+        stage: MeasureStage,
+        tracker: Any,
+        pre_frames: int = 10,
+        refine_window_m: float = 0.02,
+        rim_guard_m: float = 0.01,
+        beyond_bottom_m: float = 0.005,
+        coast_frames: int = 10,
+    ):
         self.stage = stage
         self.tracker = tracker
         self.grid = tracker.grid
         self.geometry = tracker.geometry
         self.pre_frames = int(pre_frames)
         self.refine_window_m = float(refine_window_m)
+        self.rim_guard_m = float(rim_guard_m)
+        self.beyond_bottom_m = float(beyond_bottom_m)
+        self.coast_frames = int(coast_frames)
+        self._probe_static = type(stage).learn_static is not MeasureStage.learn_static
+        h_c = getattr(self.geometry, "container_height_m", None)
+        self._rim_range_m = (
+            math.hypot(self.geometry.radar_height_m - h_c, self.geometry.container_radius_m)
+            if h_c is not None and self.geometry.container_radius_m is not None
+            else math.nan
+        )
         self.name = f"{getattr(stage, 'name', 'stage')}+{getattr(tracker, 'name', 'tracker')}"
         self._candidate_input = hasattr(tracker, "update_candidates")
         self.reset(None)
@@ -76,15 +103,56 @@ class MeasuredTracker:
             )
             self._initial_range_m = float(r)
         self._prior_m: float | None = None if math.isnan(self._initial_range_m) else self._initial_range_m
+        self._last_est: LevelEstimate | None = None
+        self._coast_left = 0
+
+    def _pre_pour_candidates(self, spectrum: Spectrum) -> list[Candidate] | None:
+        """Candidates of a pre-pour frame from the static echoes of all pre-pour frames so far (their coherent
+        mean, fitted at the stage's static model order): one frame's own fit, without the clutter model, often
+        merges the bottom, its corners and the table into one biased echo. None when the stage has no static
+        model or no complete frame is in."""
+        complete = [s for s in self._pre if s.complete]
+        if not self._probe_static or not complete:
+            return None
+        try:
+            # (a single frame is fitted as two copies of itself: its noise level then comes from the residual)
+            model = self.stage.learn_static(complete * 2 if len(complete) == 1 else complete, surface_range_m=None)
+        except MeasureError:
+            return None
+        if model is None:
+            return None
+        self.stage.reset()  # a probe only: measure() must not use a half-learned model
+        amps = np.abs(np.asarray(model.amplitudes)).mean(axis=1) if model.size else np.zeros(0)
+        return [
+            Candidate(float(r), float(a), complex(amp))
+            for r, a, amp in zip(model.ranges_m, model.angles_rad, amps, strict=True)
+        ]
 
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One frame -> level estimate (NaN when none)."""
+        cands: list[Candidate] | None = None
         if not self._learned:
             self._pre.append(spectrum)
-        cands = self.stage.measure(spectrum, self._prior_m)
+            cands = self._pre_pour_candidates(spectrum)
+        if cands is None:
+            cands = self.stage.measure(spectrum, self._prior_m)
+        # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
+        # bottom's corners or the bottom seen through a low-loss liquid
+        r_max = self.geometry.radar_height_m + self.beyond_bottom_m
+        cands = [c for c in cands if c.range_m <= r_max]
+        if not self._learned and math.isfinite(self._rim_range_m):
+            # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
+            # mount fixes) must not become the start of the surface's path
+            cands = [c for c in cands if abs(c.range_m - self._rim_range_m) > self.rim_guard_m]
         if self._candidate_input:
             ranges, angles, amps = candidates_to_arrays(cands)
             est = self.tracker.update_candidates(ranges, angles, amps, spectrum.time_s)
+            if not est.valid and self._coast_left > 0 and self._last_est is not None:
+                # no usable echo this frame (e.g. the surface's echo scattered by the stream): the last
+                # estimate stands for at most ``coast_frames`` frames in a row, at zero confidence
+                self._coast_left -= 1
+                last = self._last_est
+                return LevelEstimate(last.level_cm, last.bin, 0.0, last.range_m)
         else:
             est = self.tracker.update(spectrum)
             if est.valid:
@@ -95,6 +163,8 @@ class MeasuredTracker:
                     )
         if est.valid:
             self._prior_m = est.range_m
+            self._last_est = est
+            self._coast_left = self.coast_frames
         if not self._learned and len(self._pre) >= self.pre_frames:
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
             if len(self._pre) >= 2:

@@ -574,7 +574,9 @@ class EspritStage(MeasureStage):
         omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order, self.guard_bins + 1.0)
         none = np.zeros(0)
         empty = np.zeros((0, self.n_rx), dtype=np.complex128)
-        om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, noise_var / n_t)
+        # (identical frames, e.g. one frame given twice: no spread to learn the noise from, the residual tells)
+        fit_var = noise_var / n_t if noise_var > 0.0 else None
+        om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, fit_var)
         ranges = self._omega_to_range(om, sin_phi)
         keep = np.ones(om.shape[0], dtype=bool)
         excluded = math.nan
