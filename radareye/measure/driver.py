@@ -59,7 +59,7 @@ class MeasuredTracker:
         pre_frames: int = 10,
         refine_window_m: float = 0.02,
         rim_guard_m: float = 0.01,
-        beyond_bottom_m: float = 0.005,
+        beyond_bottom_m: float = 0.003,
         coast_frames: int = 10,
     ):
         self.stage = stage

@@ -495,6 +495,7 @@ class PhysicsTracker(Tracker):
         self._soft_start = False  # the start is the static period's best cell, decided by the path
         self._filling = False  # monotone='auto': filling detected (the level rose AUTO_RISE_M above the start)
         self._prev = np.zeros((self._n_a, self._n_r), dtype=DP_DTYPE)
+        self._cand_last = (math.nan, math.nan)  # update_candidates: (last reported range, its cell's range) [m]
         self.refiner.reset()
         if self.level_filter is not None:
             self.level_filter.reset()
@@ -581,6 +582,7 @@ class PhysicsTracker(Tracker):
         amplitudes: np.ndarray,
         time_s: float,
         spread_m: float = 0.0416,
+        gate_m: float | None = 0.006,
     ) -> LevelEstimate:
         """One frame of surface-measurement candidates -> level estimate (see the module docstring).
 
@@ -588,8 +590,13 @@ class PhysicsTracker(Tracker):
             ranges_m, angles_rad, amplitudes: float [C] (one-way range [m], angle [rad], linear amplitude).
             time_s: frame time [s].
             spread_m: half-width of each candidate's ridge on the grid [m] (default: one 4.16 cm range bin).
+            gate_m: the candidate nearest the tracked cell gives the range only within this distance of the
+                cell [m]; farther (the surface's echo missing this frame, another echo nearby) the range
+                follows the path: the last reported range moved by the path's cell step since then, so that
+                the level cannot jump by more than the path (whose moves the rate bound limits). None:
+                within ``spread_m`` (the earlier behaviour).
         Returns:
-            the estimate, with the level of the candidate nearest the tracked cell (NaN with no candidates).
+            the estimate (NaN with no candidates).
         """
         ranges_m = np.atleast_1d(np.asarray(ranges_m, dtype=np.float64))
         p = self._normalized(candidates_to_power(self.grid, ranges_m, angles_rad, amplitudes, spread_m))
@@ -600,7 +607,14 @@ class PhysicsTracker(Tracker):
         i, j = divmod(cell, self._n_r)
         r_cell = float(self.grid.ranges_m[j])
         k = int(np.argmin(np.abs(ranges_m - r_cell)))
-        r = float(ranges_m[k]) if abs(ranges_m[k] - r_cell) <= spread_m else r_cell
+        gate = spread_m if gate_m is None else float(gate_m)
+        if abs(ranges_m[k] - r_cell) <= gate:
+            r = float(ranges_m[k])
+        elif math.isfinite(self._cand_last[0]):
+            r = self._cand_last[0] + (r_cell - self._cand_last[1])
+        else:
+            r = r_cell
+        self._cand_last = (r, r_cell)
         return self._estimate(i, j, self._filtered(r, time_s), conf)
 
     def _advance(self, p: np.ndarray, time_s: float) -> tuple[int, float]:
