@@ -204,8 +204,10 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
             kw = dict(pipe_kw)
             if trk_kw:
                 kw["tracker_options"] = trk_kw
-            tracker_name, _, stage = name.partition("+")  # "physics+esprit": a measurement stage in front
-            pipelines.append(Pipeline(cfg, geometry, tracker=tracker_name, measure=stage or None, **kw))
+            # "physics+esprit": that measurement stage in front; "physics+none": the spectrum only; a plain
+            # name: the tracker's default stage (radareye.pipeline.DEFAULT_MEASURE), as `radareye track`
+            tracker_name, plus, stage = name.partition("+")
+            pipelines.append(Pipeline(cfg, geometry, tracker=tracker_name, measure=stage if plus else "auto", **kw))
         except Exception as exc:  # this tracker cannot run here (e.g. no trained model): record, go on
             pipelines.append(None)
             errors[k] = f"{type(exc).__name__}: {exc}"
@@ -590,7 +592,8 @@ def resolve_trackers(requested: Sequence[str]) -> tuple[list[str], dict[str, str
     """Split requested tracker names into the registered ones and ``{name: why skipped}`` for the rest.
 
     ``TRACKER+STAGE`` (e.g. ``physics+esprit``) names a tracker behind a surface-measurement stage of
-    :mod:`radareye.measure`; both parts must be registered."""
+    :mod:`radareye.measure` (``+none``: on the spectrum, without its default stage); both parts must be
+    registered."""
     from radareye.measure.base import STAGES
     from radareye.track.base import TRACKERS
 
@@ -599,7 +602,7 @@ def resolve_trackers(requested: Sequence[str]) -> tuple[list[str], dict[str, str
         tracker, plus, stage = name.partition("+")
         if tracker not in TRACKERS:
             skipped[name] = f"tracker {tracker!r} is not registered (known: {', '.join(TRACKERS)})"
-        elif plus and stage not in STAGES:
+        elif plus and stage != "none" and stage not in STAGES:
             skipped[name] = f"measurement stage {stage!r} is not registered (known: {', '.join(STAGES)})"
         else:
             ok.append(name)

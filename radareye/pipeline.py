@@ -29,6 +29,12 @@ from radareye.estimate import LevelEstimate
 from radareye.frame import RadarFrame
 from radareye.track.base import Tracker, make_tracker
 
+#: The measurement stage a tracker gets by default (``Pipeline(measure="auto")``, ``radareye track``): the
+#: physics tracker follows the echoes the model-based stage resolves inside a range bin (issue #10: on the
+#: simulator's pours 0.15 vs 0.28 cm median and 0.9 vs 1.7 cm max while pouring; with a +6 dB interferer
+#: crossing the surface in the independent captures 0.06 vs 1.02 cm median). Baselines stay on the spectrum.
+DEFAULT_MEASURE: dict[str, str] = {"physics": "esprit"}
+
 
 class Pipeline:
     """Beamformer + clutter filter + tracker for one waveform and mount.
@@ -51,8 +57,10 @@ class Pipeline:
             peak; the price is a main lobe twice as wide) or ``"none"``.
         clutter_options: keyword options of the clutter filter (when ``clutter`` is a name).
         measure: a surface-measurement stage (:data:`radareye.measure.STAGES` name, e.g. ``"esprit"``) between
-            beamforming and the tracker (:class:`radareye.measure.driver.MeasuredTracker`); None: the tracker
-            works on the spectrum. With a stage the clutter default is ``"none"`` (the stage models the static
+            beamforming and the tracker (:class:`radareye.measure.driver.MeasuredTracker`); None or ``"none"``:
+            the tracker works on the spectrum; ``"auto"`` (default): the tracker's default stage,
+            :data:`DEFAULT_MEASURE` (``physics`` -> ``esprit``; the baselines and trackers given as objects
+            work on the spectrum). With a stage the clutter default is ``"none"`` (the stage models the static
             clutter itself).
         measure_options: keyword options of the stage (when ``measure`` is given).
 
@@ -70,12 +78,17 @@ class Pipeline:
         tracker_options: dict[str, Any] | None = None,
         window: str = "hann",
         clutter_options: dict[str, Any] | None = None,
-        measure: str | None = None,
+        measure: str | None = "auto",
         measure_options: dict[str, Any] | None = None,
     ) -> None:
         self.cfg = cfg
         self.geometry = geometry
         self.grid = grid if grid is not None else default_grid(cfg, geometry)
+        if measure == "auto":
+            measure = DEFAULT_MEASURE.get(tracker) if isinstance(tracker, str) else None
+        elif measure == "none":
+            measure = None
+        self.measure = measure
         if isinstance(clutter, str) and clutter == "auto":
             clutter = "none" if measure else "adaptive"
         if clutter is None or clutter == "none":

@@ -11,13 +11,13 @@ the real fixture frame, noise 25 counts):
   frames; during the pour a gripper/cup echo 0 dB relative to the surface at 14 deg whose range crosses the
   surface's range at ~43 % of the pour.
 - ``pour-6db-25deg``: same, interferer +6 dB at 25 deg.
-- ``pour-6db-14deg``: same, interferer +6 dB at 14 deg (known failure, xfail).
+- ``pour-6db-14deg``: same, interferer +6 dB at 14 deg (the spectrum path follows it; the default esprit stage
+  resolves it).
 - ``leakage-4000``: static 3.5 cm with the leakage at 4000 counts (~+5.5 dB over the surface), exact
   contract (no --container-height).
-- ``pour-leakage-8000``: the 0 dB pour with the leakage at 8000 counts (~+11 dB over the surface; known
-  failure, xfail).
+- ``pour-leakage-8000``: the 0 dB pour with the leakage at 8000 counts (~+11 dB over the surface).
 - ``oil-pour``: the pour without interferer, oil (|Gamma| 0.23, eps_r 2.5): the bottom shows through at
-  the apparent range (H - level) + 1.58 level, 4 dB stronger than the surface (known failure, xfail).
+  the apparent range (H - level) + 1.58 level, 4 dB stronger than the surface.
 
 The bounds asserted are the measured numbers with margin (see the report for the exact values); the table of
 every registered tracker is printed by ``test_every_tracker_table`` (``pytest -s``).
@@ -143,8 +143,10 @@ def test_physics_pour_with_0db_interferer_keeps_lock_where_peak_jumps(runs: _Run
     s_phy = _stats(lv_phy, truth, pouring == 1)
     s_peak = _stats(lv_peak, truth, pouring == 1)
     print(f"pour 0 dB @14 deg: physics {_fmt(s_phy)}; peak {_fmt(s_peak)}")
-    assert s_phy["median"] < 1.0
-    assert s_phy["p95"] < 3.5
+    # measured with the esprit stage (default): median 0.051, p95 0.38, max 0.75 cm (spectrum path: 0.47 / 1.55)
+    assert s_phy["median"] < 0.2
+    assert s_phy["p95"] < 1.0
+    assert s_phy["max"] < 2.0
     assert s_peak["p95"] > 5.0  # the interferer really captures the argmax: the scene is a real test
     after = _stats(lv_phy, truth, synth.settled_static(pouring, 20) & (np.arange(truth.size) > 100))
     assert after["median"] < 0.3
@@ -155,21 +157,21 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-25deg")
     s = _stats(level, truth, pouring == 1)
     print(f"pour 6 dB @25 deg: physics {_fmt(s)}")
-    assert s["median"] < 1.0
+    assert s["median"] < 0.2  # measured 0.056 (p95 0.36, max 0.56)
+    assert s["max"] < 2.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="physics tracker follows a +6 dB interferer at 14 deg while its range crosses the surface's within a "
-    "range bin (pouring median 1.02 cm with monotone='auto', p95 5.7 cm; it locks again <0.5 s after the pour); "
-    "a spectral tracker cannot split echoes inside one bin (issue #10)",
-)
 def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-14deg")
     s = _stats(level, truth, pouring == 1)
     print(f"pour 6 dB @14 deg: physics {_fmt(s)}")
-    assert s["median"] < 1.0
+    # the interferer's range crosses the surface's inside one range bin, 14 deg off boresight: the spectrum path
+    # follows it (median 1.02, p95 5.7 cm with --measure none); the esprit stage resolves the two echoes
+    # (measured 0.064 / 0.38 / max 0.61 cm)
+    assert s["median"] < 0.2
+    assert s["p95"] < 1.0
+    assert s["max"] < 2.0
 
 
 @pytest.mark.slow
@@ -206,17 +208,15 @@ def test_static_after_pour_with_strong_leakage(runs: _Runs) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="oil (|Gamma| 0.23): the bottom seen through the liquid, 4 dB stronger than the surface, lies within "
-    "about a bin of it; static median 1.2 cm, pouring median 1.2 cm (was 9.3 cm before the edge_tails option)",
-)
 def test_oil_pour(runs: _Runs) -> None:
     level, truth, pouring = runs.one("oil-pour")
     s_static = _stats(level, truth, synth.settled_static(pouring))
     s_pour = _stats(level, truth, pouring == 1)
     print(f"oil pour: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
-    assert s_static["median"] < 1.0 and s_pour["median"] < 1.0
+    # the bottom seen through the oil (4 dB over the surface, within about a bin of it) lies beyond the radar
+    # height, where no surface can be, so the stage's resolved echoes leave it out: measured static 0.004,
+    # pouring 0.151 cm median (spectrum path, --measure none: 1.2 / 1.2 cm)
+    assert s_static["median"] < 0.1 and s_pour["median"] < 0.4
 
 
 def test_strong_leakage_with_container_height_is_fine(runs: _Runs) -> None:
@@ -252,14 +252,15 @@ def _variant_cfg(name: str) -> str:
 
 #: name -> (cfg variant, scene, bound on the pouring median |error| [cm]); measured medians in the comments
 POUR_VARIANTS = {
-    "aop-range-3tx-224": ("aop-range-3tx-224", synth.Scene(interferer_db=0.0), 1.0),  # 0.44
-    "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 2.8),  # 1.62 (11 cm bin)
-    "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 1.5),  # 0.99 (5.9 cm bin)
-    "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 1.0),  # 0.40
-    "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 1.0),
-    "offset-2cm": ("default", synth.Scene(interferer_db=0.0, lateral_offset_m=0.02), 1.0),  # 0.55
-    "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 1.0),  # 0.42
-    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 1.0),  # 0.44 (was 30.5)
+    # pouring medians measured with the default esprit stage (in brackets: the spectrum path, --measure none)
+    "aop-range-3tx-224": ("aop-range-3tx-224", synth.Scene(interferer_db=0.0), 0.3),  # 0.087 (0.44)
+    "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 1.0),  # 0.33 (1.55; 11 cm bin)
+    "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 0.3),  # 0.085 (0.99; 5.9 cm bin)
+    "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 0.3),  # 0.064 (0.40)
+    "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 0.3),
+    "offset-2cm": ("default", synth.Scene(interferer_db=0.0, lateral_offset_m=0.02), 0.3),  # 0.039 (0.55)
+    "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 0.3),  # 0.052 (0.42)
+    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 0.3),  # 0.054 (0.44)
 }
 
 
@@ -289,6 +290,8 @@ def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
     print(f"pour 0 dB on {name}: pouring {_fmt(s_pour)}; static {_fmt(s_static)}")
     assert s_pour["empty"] == 0
     assert s_pour["median"] < bound_cm
+    if name != "ods-range-3tx-128":  # (11 cm range bin: the rim and the empty bottom inside one bin)
+        assert s_pour["max"] < 2.0
 
 
 # ---------------------------------------------------------------------------------------------------------

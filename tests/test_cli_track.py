@@ -142,14 +142,15 @@ def test_track_tracker_option_reaches_the_tracker(tmp_path: Path, capsys: pytest
     from radareye.dsp.types import MountGeometry
 
     cap = _write_capture(tmp_path / "cap", scene=True)
-    assert main(["track", "--adc", str(cap), "-q", "--tracker-option", "refine=null"]) == 0
+    # the spectrum path (--measure none): the tracker's own sub-bin refinement is what the option switches off
+    assert main(["track", "--adc", str(cap), "-q", "--measure", "none", "--tracker-option", "refine=null"]) == 0
     rows = _rows(capsys.readouterr().out)[1:]
     ranges = np.array([RADAR_HEIGHT_M - float(r[2]) / 100.0 for r in rows if r[2]])
     grid = default_grid(default_config(), MountGeometry(RADAR_HEIGHT_M, 0.04))
     # without refinement every level is a grid cell's range
     dist = np.abs(ranges[:, None] - grid.ranges_m[None, :]).min(axis=1)
     assert dist.max() < 1e-6
-    assert main(["track", "--adc", str(cap), "-q"]) == 0  # with it (default) they are not
+    assert main(["track", "--adc", str(cap), "-q", "--measure", "none"]) == 0  # with it (default) they are not
     rows = _rows(capsys.readouterr().out)[1:]
     ranges = np.array([RADAR_HEIGHT_M - float(r[2]) / 100.0 for r in rows if r[2]])
     assert np.abs(ranges[:, None] - grid.ranges_m[None, :]).min(axis=1).max() > 1e-5

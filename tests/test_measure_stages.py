@@ -194,7 +194,9 @@ def test_measured_tracker_runs_in_the_pipeline() -> None:
     measured = MeasuredTracker(make_stage("esprit", CFG, grid, geo), make_tracker("physics", grid, geo, **opts))
     pipes = {
         "measured": Pipeline(CFG, geo, tracker=measured, grid=grid, clutter=None),
-        "spectrum": Pipeline(CFG, geo, tracker="physics", grid=grid, tracker_options=opts, clutter=None),
+        "spectrum": Pipeline(
+            CFG, geo, tracker="physics", grid=grid, tracker_options=opts, clutter=None, measure="none"
+        ),
     }
     from radareye.estimate import LevelEstimate
 

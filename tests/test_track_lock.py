@@ -56,7 +56,7 @@ def _scene(
 def _errors_cm(
     tracker: str, frames: list[RadarFrame], levels: np.ndarray, geo: MountGeometry = GEO, **opts: object
 ) -> np.ndarray:
-    pipe = Pipeline(CFG, geo, tracker, tracker_options=opts)
+    pipe = Pipeline(CFG, geo, tracker, tracker_options=opts, measure="none")  # the spectrum trackers' priors
     return np.array([pipe.process(fr).level_cm - levels[fr.index] * 100.0 for fr in frames])
 
 

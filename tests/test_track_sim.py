@@ -1,6 +1,7 @@
 """On the simulator's pouring scenes the physics tracker keeps lock where peak picking jumps.
 
-Runs the whole chain the CLI runs (``--source sim`` frames, adaptive clutter filter, Hann beamformer) on the
+Runs the whole chain the CLI runs (``--source sim`` frames, Hann beamformer, each tracker's default measurement
+stage and clutter filter: esprit for physics, the adaptive filter for peak) on the
 analytic synthesizer's ``pour-basic-v1`` scene (10 s, 500 frames); truth is the scene's own level.
 (``pour-slow-v1`` behaves alike: physics max error 1.6 cm, peak 11.8 cm; left out to keep the test short.)
 """
@@ -25,7 +26,7 @@ def _errors(scenario: str) -> dict[str, np.ndarray]:
         container_radius_m=meta["container_radius_m"],
         container_height_m=meta["container_height_m"],
     )
-    pipes = {name: Pipeline(src.config, geo, name, clutter="adaptive") for name in ("physics", "peak")}
+    pipes = {name: Pipeline(src.config, geo, name) for name in ("physics", "peak")}
     levels: dict[str, list[float]] = {name: [] for name in pipes}
     with src:
         for frame in src:

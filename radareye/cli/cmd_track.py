@@ -113,14 +113,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument(
         "--clutter",
         default=None,
-        help="static-clutter filter (radareye.dsp.clutter): adaptive (default; learns the rim, table and leakage, "
-        "never the surface), none (default with --measure, whose stage models static clutter itself), first-frames",
+        help="static-clutter filter (radareye.dsp.clutter): adaptive (default on the spectrum path; learns the rim, "
+        "table and leakage, never the surface), none (default behind a measurement stage, which models static "
+        "clutter itself), first-frames",
     )
     g.add_argument(
         "--measure",
         metavar="STAGE",
-        help="surface-measurement stage in front of the tracker (radareye.measure: peak, zoom, esprit, ...); "
-        "default none: the tracker works on the spectrum",
+        default="auto",
+        help="surface-measurement stage in front of the tracker (radareye.measure: esprit, peak, zoom, ml, phase, "
+        "disc, esprit-free); auto (default): esprit for the physics tracker, none for the others; none: the "
+        "tracker works on the spectrum",
     )
     g.add_argument("--window", default="hann", choices=["none", "hann"], help="beamformer sample window (hann)")
     o = p.add_argument_group("output")
@@ -181,20 +184,6 @@ def mount_geometry(args: argparse.Namespace, source: object) -> tuple[Any, str]:
     return geo, src
 
 
-def _measured_tracker(args: argparse.Namespace, cfg: Any, geometry: Any, options: dict[str, Any]) -> tuple[Any, Any]:
-    """``--measure STAGE``: the stage of :mod:`radareye.measure` in front of the chosen tracker."""
-    from radareye.dsp.beamform import default_grid
-    from radareye.measure.base import STAGES, make_stage
-    from radareye.measure.driver import MeasuredTracker
-    from radareye.track.base import make_tracker
-
-    if args.measure not in STAGES:
-        raise RadarEyeError(f"--measure: unknown stage {args.measure!r}; known: {', '.join(STAGES)}")
-    grid = default_grid(cfg, geometry)
-    stage = make_stage(args.measure, cfg, grid, geometry)
-    return MeasuredTracker(stage, make_tracker(args.tracker, grid, geometry, **options)), grid
-
-
 class _RangeOnlyPipeline:
     """Stands in for :class:`radareye.pipeline.Pipeline` on sources whose frames carry a range profile
     instead of raw ADC (``range_only = True``, e.g. ``iwr6843-tlv``): the source's own range-only estimate."""
@@ -231,27 +220,28 @@ def run_track(args: argparse.Namespace) -> int:
                     file=sys.stderr,
                 )
         else:
+            from radareye.measure.base import STAGES
+
+            if args.measure not in ("auto", "none") and args.measure not in STAGES:
+                raise RadarEyeError(
+                    f"--measure: unknown stage {args.measure!r}; known: auto, none, {', '.join(STAGES)}"
+                )
             try:
-                tracker: Any = args.tracker
-                grid = None
-                if args.measure:
-                    tracker, grid = _measured_tracker(args, source.config, geometry, options)
-                    options = {}
                 pipe = Pipeline(
                     source.config,
                     geometry,
-                    tracker=tracker,
-                    clutter=args.clutter or ("none" if args.measure else "adaptive"),
+                    tracker=args.tracker,
+                    clutter=args.clutter or "auto",
                     tracker_options=options,
                     window=args.window,
-                    grid=grid,
+                    measure=args.measure,
                 )
             except TypeError as exc:
                 raise RadarEyeError(f"--tracker-option: {exc}") from None
             if not args.quiet:
+                stage = f" after measurement stage {pipe.measure}" if pipe.measure else " on the spectrum"
                 print(
-                    f"radareye track: source {args.source}, tracker {args.tracker}"
-                    f"{' after measurement stage ' + args.measure if args.measure else ''}, grid {pipe.grid.shape} "
+                    f"radareye track: source {args.source}, tracker {args.tracker}{stage}, grid {pipe.grid.shape} "
                     f"[angle, range], radar height {geometry.radar_height_m:.4f} m ({geo_from})",
                     file=sys.stderr,
                 )
