@@ -14,9 +14,12 @@ Keys:
   (:class:`radareye.track.literal.LiteralPhysicsTracker`, same options as ``physics``), measured in the same
   process, and ``tracker_literal_ratio`` = literal / physics medians.
 - ``pipeline_ms`` / ``pipeline_p99_ms``: :meth:`radareye.pipeline.Pipeline.process` with the physics tracker
-  on raw ADC frames: chirp combination, Hann-windowed beamforming, DP update, refinement, range -> level;
-  ``pipeline_by_tracker_ms`` the same for every tracker, ``pipeline_adaptive_clutter_ms`` with the adaptive
-  clutter filter added.
+  as ``radareye track`` runs it, on raw ADC frames: chirp combination, Hann-windowed beamforming, the default
+  esprit measurement stage (its static model learned from the first 10 frames), the DP update on its
+  candidates, range -> level; ``pipeline_by_tracker_ms`` the same for every tracker (each with its default
+  stage and clutter filter); ``pipeline_spectrum_ms`` the physics tracker on the spectrum (``measure="none"``,
+  no clutter filter: beamforming, DP, parabolic refinement) and ``pipeline_adaptive_clutter_ms`` that with the
+  adaptive clutter filter (the spectrum path's default).
 - ``tracker_ms_vs_T``: {"100", "1000", "10000": median ms of the physics update over the 100 updates that
   follow the T-th}; flat because each update is O(grid) whatever T. ``tracker_ms_vs_T_max`` gives the
   largest single update in each window (a ring commit, every 3072 updates, backtracks the 4096-slot ring;
@@ -121,14 +124,16 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
             pipe.process(f)
             ts.append(time.perf_counter() - t0)
         pipe_ms[name], pipe_p99[name] = pct(ts[50:], 50), pct(ts[50:], 99)
-    pipe = Pipeline(cfg, geo, "physics", clutter="adaptive")
-    ts = []
-    for k in range(min(n_updates, 1000)):
-        f = dataclasses.replace(frames[k % len(frames)], index=k, time_s=k * cfg.frame_period_s)
-        t0 = time.perf_counter()
-        pipe.process(f)
-        ts.append(time.perf_counter() - t0)
-    adaptive_ms = pct(ts[50:], 50)
+    spectrum_ms: dict[str, float] = {}
+    for key, clutter in (("none", "none"), ("adaptive", "adaptive")):
+        pipe = Pipeline(cfg, geo, "physics", clutter=clutter, measure="none")
+        ts = []
+        for k in range(min(n_updates, 1000)):
+            f = dataclasses.replace(frames[k % len(frames)], index=k, time_s=k * cfg.frame_period_s)
+            t0 = time.perf_counter()
+            pipe.process(f)
+            ts.append(time.perf_counter() - t0)
+        spectrum_ms[key] = pct(ts[50:], 50)
 
     vs_t, vs_t_max = {}, {}
     tr = make_tracker("physics", grid, geo)
@@ -155,7 +160,8 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
         "pipeline_p99_ms": pipe_p99["physics"],
         "pipeline_by_tracker_ms": pipe_ms,
         "pipeline_by_tracker_p99_ms": pipe_p99,
-        "pipeline_adaptive_clutter_ms": adaptive_ms,
+        "pipeline_spectrum_ms": spectrum_ms["none"],
+        "pipeline_adaptive_clutter_ms": spectrum_ms["adaptive"],
         "tracker_ms_vs_T": vs_t,
         "tracker_ms_vs_T_max": vs_t_max,
         "tracker_commit_ms": commit_ms,
@@ -204,7 +210,10 @@ def format_report(res: dict[str, Any]) -> str:
     ]
     for name, ms in res["pipeline_by_tracker_ms"].items():
         lines.append(f"  {name:14s} {ms:8.4f} / {res['pipeline_by_tracker_p99_ms'][name]:.4f}")
-    lines.append(f"  physics + adaptive clutter {res['pipeline_adaptive_clutter_ms']:.4f} ms median")
+    lines.append(
+        f"  physics on the spectrum (--measure none) {res['pipeline_spectrum_ms']:.4f} ms median, with the "
+        f"adaptive clutter filter {res['pipeline_adaptive_clutter_ms']:.4f} ms"
+    )
     return "\n".join(lines)
 
 
