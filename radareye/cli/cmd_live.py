@@ -29,7 +29,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--container-radius", type=float, metavar="METRES", help="inner radius of the opening [m]")
     p.add_argument("--container-height", type=float, metavar="METRES", help="inner height bottom to rim [m]")
     p.add_argument("--tracker", default="physics", choices=list(TRACKERS))
-    p.add_argument("--clutter", default="adaptive", help="static-clutter filter (radareye.dsp.clutter): adaptive, none")
+    p.add_argument(
+        "--clutter",
+        default="auto",
+        help="static-clutter filter (radareye.dsp.clutter): auto (default: none behind the tracker's measurement "
+        "stage, adaptive on the spectrum path), adaptive, none",
+    )
+    p.add_argument(
+        "--measure",
+        default="auto",
+        metavar="STAGE",
+        help="surface-measurement stage (as for `radareye track`): auto (default), none, or a radareye.measure stage",
+    )
     p.add_argument("--no-pace", action="store_true", help="do not pace replayed frames at their recorded rate")
     p.add_argument("--save-png", metavar="DIR", help="headless: write PNG frames to DIR instead of a window")
     p.add_argument("--frames", type=int, metavar="N", help="stop after N frames")
@@ -77,7 +88,7 @@ def run_live_cmd(args: argparse.Namespace) -> int:
     source = load_source_class(args.source).from_args(args)
     try:
         geometry, _ = mount_geometry(args, source)
-        pipe = Pipeline(source.config, geometry, tracker=args.tracker, clutter=args.clutter)
+        pipe = Pipeline(source.config, geometry, tracker=args.tracker, clutter=args.clutter, measure=args.measure)
         pace = not args.no_pace and args.source not in LIVE_SOURCES and not args.save_png
         n = run_live(pipe, source, args.tracker, pace, args.save_png, args.frames, max(1, args.draw_every))
     finally:
