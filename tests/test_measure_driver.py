@@ -1,0 +1,111 @@
+"""MeasuredTracker (radareye.measure.driver) in the default pipeline: the static start, the physical range
+limits, coasting, and the tracker's association gate, on closed-form raw frames."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from radareye.config import default_config
+from radareye.dsp.types import MountGeometry
+from radareye.frame import RadarFrame
+from radareye.pipeline import Pipeline
+
+C = 299_792_458.0
+CFG = default_config()
+H_M = 0.30
+GEO = MountGeometry(radar_height_m=H_M, container_radius_m=0.04, container_height_m=0.10)
+RIM_M = math.hypot(H_M - 0.10, 0.04)
+
+
+def raw_frame(echoes: list[tuple[float, complex, float]], sigma: float, rng: np.random.Generator, index: int):
+    """A raw ADC frame [chirps, rx, samples]: sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) on every chirp,
+    plus complex white noise of std ``sigma`` per sample (ADC counts)."""
+    f = np.asarray(CFG.freqs_hz)[None, :]
+    m = np.arange(CFG.num_rx)[:, None]
+    d = C / CFG.center_freq_hz / 2.0
+    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
+    for r_m, amp, ang in echoes:
+        x = x + amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
+    adc = np.repeat(x[None], CFG.chirps_per_frame, axis=0)
+    adc = adc + sigma / math.sqrt(2) * (rng.standard_normal(adc.shape) + 1j * rng.standard_normal(adc.shape))
+    return RadarFrame(index=index, time_s=index * CFG.frame_period_s, adc=adc.astype(np.complex64))
+
+
+def test_default_physics_pipeline_has_the_esprit_stage() -> None:
+    assert Pipeline(CFG, GEO).measure == "esprit"
+    assert Pipeline(CFG, GEO, measure="none").measure is None
+    assert Pipeline(CFG, GEO, tracker="kalman").measure is None  # baselines stay on the spectrum
+    assert Pipeline(CFG, GEO).clutter is None  # the stage models static clutter itself
+    assert Pipeline(CFG, GEO, measure="none").clutter is not None
+
+
+def test_empty_container_start_is_the_bottom_not_the_stronger_rim_or_the_table() -> None:
+    """Empty container: the rim echo is 1.5x the bottom's and a table echo lies 1.2 cm beyond the bottom. From
+    the first frame on the level is the bottom's (|level| < 1 mm), never the rim's (~9.6 cm) or below zero."""
+    rng = np.random.default_rng(3)
+    echoes = [(RIM_M, 1500.0, 0.0), (H_M, 1000.0j, 0.0), (H_M + 0.012, 700.0, 0.0)]
+    pipe = Pipeline(CFG, GEO)
+    levels = np.array([pipe.process(raw_frame(echoes, 20.0, rng, i)).level_cm for i in range(40)])
+    assert np.all(np.isfinite(levels))
+    assert np.abs(levels).max() < 0.1, levels
+
+
+def test_a_stage_echo_beyond_the_bottom_is_never_the_surface() -> None:
+    """Oil-like: the bottom seen through the liquid at (H - L) + sqrt(eps) L, stronger than the surface. The level
+    follows the surface (within 1 mm) as it rises, not the apparent bottom beyond the radar height."""
+    rng = np.random.default_rng(4)
+    pipe = Pipeline(CFG, GEO)
+    errs = []
+    for i in range(120):
+        level_m = 0.02 + 2e-4 * max(i - 20, 0)
+        r_s = H_M - level_m
+        r_b = r_s + math.sqrt(2.5) * level_m  # beyond H for any level > 0
+        est = pipe.process(raw_frame([(r_s, 600.0, 0.0), (r_b, 900.0j, 0.0), (RIM_M, 300.0, 0.0)], 20.0, rng, i))
+        errs.append(abs(est.level_cm - level_m * 100.0))
+    assert np.median(errs) < 0.1 and max(errs) < 0.5, (np.median(errs), max(errs))
+
+
+def test_frames_without_any_echo_coast_then_give_nan() -> None:
+    """After a lock, frames holding no echo at all repeat the last level at zero confidence for ``coast_frames``
+    frames, then give no estimate (NaN), never a made-up level."""
+    rng = np.random.default_rng(5)
+    pipe = Pipeline(CFG, GEO)
+    echoes = [(H_M - 0.03, 1000.0, 0.0)]
+    last = None
+    for i in range(30):
+        last = pipe.process(raw_frame(echoes, 20.0, rng, i))
+    assert abs(last.level_cm - 3.0) < 0.05
+    coast = pipe.tracker.coast_frames
+    # a frame of pure noise is no echo for the stage; an all-zero frame would be skipped by the Pipeline
+    out = [pipe.process(raw_frame([], 1e-3, rng, 30 + k)) for k in range(coast + 3)]
+    held = [e for e in out if e.valid]
+    assert 0 < len(held) <= coast
+    assert all(e.level_cm == last.level_cm and e.confidence == 0.0 for e in held)
+    assert not out[-1].valid
+
+
+def test_a_far_candidate_does_not_make_the_level_jump() -> None:
+    """Static surface at 5 cm; for one frame the surface's echo vanishes and another echo appears 1.5 cm away
+    (inside one range bin, so inside the tracked cell's ridge). The level moves by less than the 6 mm gate
+    allows (the path's step), not to the other echo."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.track.base import make_tracker
+
+    grid = default_grid(CFG, GEO)
+    tr = make_tracker("physics", grid, GEO)
+    r_s = H_M - 0.05
+    for i in range(40):
+        est = tr.update_candidates(np.array([r_s]), np.array([0.0]), np.array([1.0]), i * 0.02)
+    assert abs(est.range_m - r_s) < 1e-9
+    jump = tr.update_candidates(np.array([r_s - 0.015]), np.array([0.0]), np.array([1.0]), 40 * 0.02)
+    assert abs(jump.range_m - r_s) < 0.006, jump.range_m - r_s
+    back = tr.update_candidates(np.array([r_s]), np.array([0.0]), np.array([1.0]), 41 * 0.02)
+    assert abs(back.range_m - r_s) < 1e-9
+    # the earlier behaviour (gate = the ridge's half-width) takes the far echo
+    tr2 = make_tracker("physics", grid, GEO)
+    for i in range(40):
+        tr2.update_candidates(np.array([r_s]), np.array([0.0]), np.array([1.0]), i * 0.02, gate_m=None)
+    far = tr2.update_candidates(np.array([r_s - 0.015]), np.array([0.0]), np.array([1.0]), 0.8, gate_m=None)
+    assert abs(far.range_m - (r_s - 0.015)) < 1e-9
