@@ -74,6 +74,7 @@ Hermitian eigenproblem, and 2-3 Gauss-Newton steps on [M, ~13, P+Q] systems with
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -121,6 +122,30 @@ def mdl_order(eigvals: np.ndarray, n_snapshots: int, max_order: int) -> int:
     return int(p[int(np.argmin(cost))])
 
 
+def _mdl_order_ascending(lam_asc: np.ndarray, n_snapshots: int, max_order: int) -> int:
+    """:func:`mdl_order` for eigenvalues already in ascending order (LAPACK's ``?heevd``): no sort, and the
+    tails' sums are the prefix sums of the ascending values (the same additions in the same order)."""
+    lam = np.maximum(lam_asc, 1e-300)
+    n_l = lam.shape[0]
+    p, n_tail, last, penalty = _mdl_consts(n_l, min(max_order, n_l - 1), n_snapshots)
+    log_ratio = np.cumsum(np.log(lam))[last] / n_tail - np.log(np.cumsum(lam)[last] / n_tail)
+    return int(p[int(np.argmin(penalty - n_snapshots * n_tail * log_ratio))])
+
+
+@functools.lru_cache(maxsize=64)
+def _mdl_consts(n_l: int, cap: int, n_snapshots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(orders p [cap + 1], tail lengths L - p, index L - 1 - p of each tail's sum in the ascending prefix
+    sums, the MDL penalty p (2L - p) log(N) / 2) for :func:`_mdl_order_ascending`."""
+    p = np.arange(cap + 1)
+    return p, n_l - p, n_l - 1 - p, 0.5 * p * (2 * n_l - p) * math.log(n_snapshots)
+
+
+@functools.lru_cache(maxsize=64)
+def _hankel_index(n_rows: int, n_cols: int) -> np.ndarray:
+    """int [n_rows, n_cols] index i + j of the Hankel matrix of one channel."""
+    return np.arange(n_rows)[:, None] + np.arange(n_cols)[None, :]
+
+
 def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | None = None) -> np.ndarray:
     """Poles of a sum of exponentials observed on several channels, by least-squares ESPRIT.
 
@@ -138,8 +163,8 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     n_cols = n - n_rows + 1
     if n_rows < 2 or n_cols < 1:
         raise MeasureError(f"esprit_poles: {n} samples are too few for a Hankel matrix of {n_rows} rows")
-    idx = np.arange(n_rows)[:, None] + np.arange(n_cols)[None, :]
-    h = y[:, idx].transpose(1, 0, 2).reshape(n_rows, -1)  # [L, channels * cols]: channels as snapshots
+    # [L, channels * cols]: channels as snapshots
+    h = y[:, _hankel_index(n_rows, n_cols)].transpose(1, 0, 2).reshape(n_rows, -1)
     cov = h @ h.conj().T
     cov = cov + np.conj(cov[::-1, ::-1])  # forward-backward average (poles on the unit circle)
     n_snap = 2 * h.shape[1]
@@ -149,7 +174,7 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     if info != 0:
         lam, vec = np.linalg.eigh(cov)
     cap = min(max_order, n_rows - 1)
-    p = mdl_order(lam, n_snap, cap) if order is None else min(int(order), cap)
+    p = _mdl_order_ascending(lam, n_snap, cap) if order is None else min(int(order), cap)
     if p == 0:
         return np.zeros(0, dtype=np.complex128)
     u = vec[:, ::-1]
@@ -158,7 +183,8 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     phi = _solve_pd(u1.conj().T @ u1, u1.conj().T @ us[1:])  # least-squares rotational invariance
     if p == 1:
         return phi[0].astype(np.complex128)
-    return np.linalg.eigvals(phi)
+    z, _, _, info = lapack.zgeev(phi, compute_vl=0, compute_vr=0)  # numpy's eigvals, less call overhead
+    return z if info == 0 else np.linalg.eigvals(phi)
 
 
 class EspritStage(MeasureStage):
@@ -187,6 +213,9 @@ class EspritStage(MeasureStage):
         warm_frames: with a static model, up to this many consecutive frames start from the previous
             frame's free echoes instead of ESPRIT, as long as they explain the frame (misfit within what the
             learned noise allows, an echo near the prior); 0 runs ESPRIT on every frame. Stateful: ``reset``.
+        warm_needs_fit: a warm start is tried only after a frame whose final H0 explained it (misfit within
+            the learned noise, an echo near the prior); after a frame that H0 did not explain, the previous
+            echoes would not explain the next one either, and the frame starts from ESPRIT at once.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -211,6 +240,7 @@ class EspritStage(MeasureStage):
         release_sigma: float = 5.0,
         exclude_bins: float = 0.5,
         warm_frames: int = 8,
+        warm_needs_fit: bool = False,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -231,6 +261,7 @@ class EspritStage(MeasureStage):
         self.release_sigma = float(release_sigma)
         self.exclude_bins = float(exclude_bins)
         self.warm_frames = int(warm_frames)
+        self.warm_needs_fit = bool(warm_needs_fit)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -310,6 +341,8 @@ class EspritStage(MeasureStage):
         self._hermite = np.array(
             [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [-3.0, -2.0, 3.0, -1.0], [2.0, 1.0, -2.0, 1.0]]
         )
+        # the same table as cubic polynomials in s per node: [1, s, s^2, s^3] @ (H @ node) (see _column_rows)
+        self._tab_vd_poly = np.ascontiguousarray(np.einsum("ij,njk->nik", self._hermite, self._tab_vd))
         self.static: StaticModel | None = None
         self._static_omega = np.zeros(0)
         self._static_sin = np.zeros(0)
@@ -317,6 +350,8 @@ class EspritStage(MeasureStage):
         self._static_cols = np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128)
         self._prev_free = None
         self._since_esprit = 0
+        self._prev_explained = True
+        self._fixed_cache: dict[tuple[bytes, bytes, bytes], tuple] = {}
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -347,6 +382,15 @@ class EspritStage(MeasureStage):
         vd = (weights @ self._tab_vd[i])[:, 0].reshape(self.n_rx, n_p, 2 * self.n_basis).transpose(0, 2, 1)
         return vd[:, : self.n_basis], vd[:, self.n_basis :]
 
+    def _column_rows(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
+        """The model columns and their derivatives as rows (see :meth:`_columns`): complex [M, 2P, n_basis],
+        row 2p = v[m, :, p], row 2p + 1 = its derivative w.r.t. omega_p."""
+        w = (omega[None, :] - self._m_c[:, None] * (self._kappa * sin_phi)[None, :]).ravel()  # [M*P]
+        t = np.minimum(np.maximum((w - self._tab_w0) * (1.0 / self._tab_h), 0.0), self._tab_n - 1.000001)
+        i = t.astype(np.int64)
+        powers = ((t - i)[:, None] ** self._pow)[:, None, :]  # [M*P, 1, 4]: 1, s, s^2, s^3
+        return (powers @ self._tab_vd_poly[i]).reshape(self.n_rx, 2 * omega.shape[0], self.n_basis)
+
     def _sin_phi(self, amps: np.ndarray) -> np.ndarray:
         """sin(angle) of each echo from its per-antenna amplitudes [P, M]: the phase step between
         neighbouring antennas is -2 pi f_0 d sin(phi) / c."""
@@ -355,7 +399,7 @@ class EspritStage(MeasureStage):
         step = np.angle((amps[:, 1:] * amps[:, :-1].conj()).sum(axis=1))
         return (step * self._sin_per_step).clip(-1.0, 1.0)
 
-    def _fit(
+    def _fit_reference(
         self,
         yb: np.ndarray,
         omega_free: np.ndarray,
@@ -365,7 +409,10 @@ class EspritStage(MeasureStage):
         prior_w: np.ndarray,
         noise_var: float | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes).
+        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes): the
+        literal form, the whole [M, n_basis + Q, Q + P] system solved at every step. :meth:`_fit` computes the
+        same with the fixed columns eliminated once; this one is its reference (tests) and its fallback when
+        a reduced system is exactly singular.
 
         The free echoes' angles are re-estimated from their amplitudes after every step (they enter the
         model only through the small per-antenna pole shift).
@@ -466,6 +513,145 @@ class EspritStage(MeasureStage):
             sp = self._sin_phi(amps[q:])
         return om, sp, amps[q:], amps[:q], nv, om_std
 
+    def _fixed_basis(self, omega_fix: np.ndarray, sin_fix: np.ndarray, prior_w: np.ndarray) -> tuple:
+        """Orthogonal decomposition of the fixed part of the model, per antenna (cached per fixed model).
+
+        The fixed columns with their prior rows, F = [[A_q], [diag(prior_w)]] (complex [M, n_basis + Q, Q]),
+        are factored F = Q_f R (complete QR: Q = [Q_f | N], N an orthonormal basis of the complement, [M,
+        n_basis + Q, n_basis]). The free problem min ||b - F c_q - [V; 0] c_p|| over c_q is then
+        min ||N^H b - N_d^H V c_p|| (N_d: the data rows of N): an [M, n_basis, P] problem.
+
+        Returns:
+            (a_q [M, n_basis, Q] the fixed columns, conj(N_d) [M, n_basis, n_basis], conj(N) [M, n_basis + Q,
+            n_basis], Q_f [M, n_basis + Q, Q], R [M, Q, Q]).
+        """
+        key = (omega_fix.tobytes(), sin_fix.tobytes(), np.asarray(prior_w, dtype=np.float64).tobytes())
+        hit = self._fixed_cache.get(key)
+        if hit is not None:
+            return hit
+        q, nb, n_m = omega_fix.shape[0], self.n_basis, self.n_rx
+        same = self._static_cols.shape[2] == q and np.array_equal(omega_fix, self._static_omega)
+        a_q = self._static_cols if same else self._columns(omega_fix, sin_fix, False)[0]
+        f = np.zeros((n_m, nb + q, q), dtype=np.complex128)
+        f[:, :nb] = a_q
+        f[:, nb + np.arange(q), np.arange(q)] = prior_w
+        qmat, r = np.linalg.qr(f, mode="complete")
+        n_c = np.ascontiguousarray(qmat[:, :, q:].conj())
+        out = (a_q, np.ascontiguousarray(n_c[:, :nb]), n_c, np.ascontiguousarray(qmat[:, :, :q]), r[:, :q])
+        if len(self._fixed_cache) >= 8:
+            self._fixed_cache.clear()
+        self._fixed_cache[key] = out
+        return out
+
+    def _fit(
+        self,
+        yb: np.ndarray,
+        omega_free: np.ndarray,
+        omega_fix: np.ndarray,
+        sin_fix: np.ndarray,
+        prior_mean: np.ndarray,
+        prior_w: np.ndarray,
+        noise_var: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes).
+
+        The same iteration as :meth:`_fit_reference` (same steps, step halving, stopping rules, results to
+        rounding), computed in the complement of the fixed columns (:meth:`_fixed_basis`): per step only
+        [M, n_basis, P] products and a [P, P] solve per antenna. Inner products are preserved by the
+        orthonormal N, so the amplitudes, the misfit and Kaufman's Jacobian are those of the full system.
+
+        Args / Returns: as :meth:`_fit_reference`; also sets ``self._last_cost`` (data misfit + prior penalty,
+        times sigma^2).
+        """
+        q = omega_fix.shape[0]
+        p = omega_free.shape[0]
+        nb = self.n_basis
+        n_m = self.n_rx
+        if q:
+            a_q, nd_c, n_c, q_f, r_q = self._fixed_basis(omega_fix, sin_fix, prior_w)
+            b = np.empty((n_m, nb + q), dtype=np.complex128)  # per antenna: data, then prior rows
+            b[:, :nb] = yb
+            b[:, nb:] = (prior_w[:, None] * prior_mean).T
+            beta = (b[:, None, :] @ n_c)[:, 0]  # [M, nb]: N^H b
+        else:
+            beta = yb
+        om = omega_free.astype(np.float64).copy()
+        sp = np.zeros(p)
+        step_max = 0.5 * self.bin_omega
+        tol = 1e-3 * self.bin_omega  # 0.04 mm of range
+        gram_j = None
+        best: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None  # cost, poles, sin, step
+        c = np.zeros((n_m, 0), dtype=np.complex128)
+        y_rows = np.zeros((n_m, 0, nb), dtype=np.complex128)
+        final = p == 0
+        for it in range(self.n_iter + 2) if p else ():
+            y_rows = self._column_rows(om, sp)  # [M, 2P, nb]: rows v_0, dv_0, v_1, dv_1, ...
+            yr = y_rows @ nd_c if q else y_rows
+            ut, dut = yr[:, ::2], yr[:, 1::2]  # [M, P, nb] (rows: the reduced columns and derivatives)
+            uc = ut.conj()
+            w_rows = np.concatenate([beta[:, None, :], dut], axis=1)  # [M, 1+P, nb]
+            try:
+                sol = np.linalg.solve(uc @ ut.transpose(0, 2, 1), uc @ w_rows.transpose(0, 2, 1))  # [M, P, 1+P]
+            except np.linalg.LinAlgError:
+                return self._fit_reference(yb, omega_free, omega_fix, sin_fix, prior_mean, prior_w, noise_var)
+            c = sol[:, :, 0]  # [M, P]
+            if final:
+                break
+            res = beta - (c[:, None, :] @ ut)[:, 0]  # [M, nb]
+            cost = float(np.vdot(res, res).real)
+            if best is not None and cost > best[0]:
+                # the step overshot (poles a fraction of a bin apart): back off half-way from the best point
+                step = 0.5 * best[3]
+                best = (best[0], best[1], best[2], step)
+                om, sp = best[1] + step, best[2]
+                final = it >= self.n_iter or np.max(np.abs(step)) < tol
+                if final:
+                    om = best[1]
+                continue
+            # Kaufman Jacobian J[(m, r), p] = pdv[m, r, p] * c[m, p], pdv = P_perp dv per antenna
+            pdv = dut - sol[:, :, 1:].transpose(0, 2, 1) @ ut  # [M, P, nb] rows
+            jac = (pdv * c[:, :, None]).transpose(1, 0, 2).reshape(p, n_m * nb)  # [P, M nb]
+            jac_c = jac.conj()
+            gram_j = (jac_c @ jac.T).real
+            grad = (jac_c @ res.ravel()).real
+            delta = _solve_pd(gram_j, grad)
+            d_max = float(np.max(np.abs(delta)))  # NaN or inf unless every entry is finite
+            if not math.isfinite(d_max):
+                break
+            scale = min(1.0, step_max / max(d_max, 1e-300))
+            step = delta * scale
+            best = (cost, om, sp, step)  # om, sp are rebound below, never changed in place
+            om = om + step
+            sp = self._sin_phi(c.T)
+            if d_max * scale < tol:  # = max |step| (scaling by a positive number keeps the order)
+                break  # converged: the amplitudes of this evaluation stand (the pole moved < tol)
+            final = it >= self.n_iter - 1
+        # the full residual at the last evaluation: fixed amplitudes from R c_q = Q_f^H (b - [V; 0] c_p)
+        model_free = (c[:, None, :] @ y_rows[:, ::2])[:, 0]  # [M, nb]: V c_p
+        if q:
+            rhs_q = (b[:, None, :] @ q_f.conj())[:, 0] - (model_free[:, None, :] @ q_f[:, :nb].conj())[:, 0]
+            c_q = np.linalg.solve(r_q, rhs_q[:, :, None])[:, :, 0]  # [M, Q]
+            res = yb - model_free - (a_q @ c_q[:, :, None])[:, :, 0]
+            res_prior = prior_w[None, :] * (prior_mean.T - c_q)
+            self._last_cost = float(np.vdot(res, res).real + np.vdot(res_prior, res_prior).real)
+        else:
+            c_q = np.zeros((n_m, 0), dtype=np.complex128)
+            res = yb - model_free
+            self._last_cost = float(np.vdot(res, res).real)
+        dof = max(yb.size - (q + p) * n_m - p, 1)
+        rss = float(np.vdot(res, res).real)
+        nv = rss / dof if noise_var is None else float(noise_var)
+        om_std = np.full(p, math.nan)
+        if p and gram_j is not None:
+            try:
+                om_std = np.sqrt(np.maximum(np.diag(np.linalg.inv(gram_j)), 0.0) * nv / 2.0)
+            except np.linalg.LinAlgError:
+                pass
+        amps = c.T  # [P, M]
+        if p:
+            sp = self._sin_phi(amps)
+        return om, sp, amps, c_q.T, nv, om_std
+
     def _in_band(self, omega: np.ndarray, guard_bins: float = 0.5) -> np.ndarray:
         """Poles whose range lies in the range window widened by ``guard_bins`` on each side."""
         lo, hi = self.range_window
@@ -543,8 +729,10 @@ class EspritStage(MeasureStage):
         self._static_sin = np.zeros(0)
         self._static_dec = np.zeros((self.n_rx, 0, self.n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, self.n_basis, 0), dtype=np.complex128)
+        self._fixed_cache.clear()
         self._prev_free: np.ndarray | None = None
         self._since_esprit = 0
+        self._prev_explained = True
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -609,12 +797,15 @@ class EspritStage(MeasureStage):
         self._static_sin = sin_phi
         w = om[None, :] - self._m_c[:, None] * self._kappa * sin_phi[None, :]  # [M, Q]
         self._static_dec = np.exp(1j * w[:, :, None] * self._k) @ self._fdec  # [M, Q, n_dec]
+        self._static_dec_mean = np.einsum("qm,mqn->mn", amps, self._static_dec)  # the mean clutter [M, n_dec]
         self._static_cols = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
+        self._fixed_cache.clear()
         # amplitude prior: width = the learned spread plus clutter_drift of the amplitude; weight = sigma / width
         self._static_sig = np.sqrt(amp_std**2 + (self.clutter_drift * np.abs(amps).mean(axis=1)) ** 2)
         self._static_w = math.sqrt(noise_var) / np.maximum(self._static_sig, 1e-30)
         self._prev_free = None
         self._since_esprit = 0
+        self._prev_explained = True
         return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
@@ -648,11 +839,12 @@ class EspritStage(MeasureStage):
         dof = yb.size
         chi2_max = dof + 4.0 * math.sqrt(2.0 * dof)  # what white noise of the learned power can explain
         warm = self.warm_frames > 0 and self._prev_free is not None and self._since_esprit < self.warm_frames
+        warm = warm and (self._prev_explained or not self.warm_needs_fit)
         while True:
             if warm:  # the previous frame's free echoes as the start
                 omega0 = self._seed(self._prev_free, prior_range_m)
             else:  # ESPRIT on the frame minus the mean clutter (a start only: the fit sees the data)
-                y0 = y - np.einsum("qm,mqn->mn", st.amplitudes, self._static_dec)
+                y0 = y - self._static_dec_mean
                 omega0 = self._seed(self._initial_poles(y0, self.max_order), prior_range_m)
             fit = self._prune(
                 self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None),
@@ -673,6 +865,7 @@ class EspritStage(MeasureStage):
                 continue
             break
         self._since_esprit = self._since_esprit + 1 if warm else 0
+        self._prev_explained = not lost and misfit <= chi2_max
         cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
         # H1: the static scene changed (the bottom covered by the liquid, the rim wetted, something moved):
         # the free poles come from ESPRIT on the raw frame, those on a static echo are that echo, every

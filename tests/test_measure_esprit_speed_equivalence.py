@@ -1,0 +1,211 @@
+"""The fast paths of the ESPRIT stage against their slow literal forms (no timing here: see
+benchmarks/esprit_profile.py for the speed, measured side by side).
+
+- ``EspritStage._fit`` (fixed columns eliminated once, reduced [M, n_basis, P] steps) against
+  ``EspritStage._fit_reference`` (the whole [M, n_basis + Q, Q + P] system every step), on random poles with
+  and without fixed clutter columns and priors;
+- ``EspritStage._column_rows`` against ``_columns`` (same values, rows instead of columns);
+- ``esprit_poles`` (prefix-sum MDL on LAPACK's ascending eigenvalues, ``zgeev``) against a literal copy of
+  the textbook steps (sorted MDL, ``numpy.linalg.eigvals``);
+- a whole stage (``measure`` over a pour with a static model, H0 / H1 / warm starts) against the same stage
+  running the literal fit and the literal ESPRIT.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from radareye.config import default_config
+from radareye.dsp.beamform import Beamformer, make_grid
+from radareye.dsp.types import Spectrum
+from radareye.measure import esprit as esprit_mod
+from radareye.measure.esprit import EspritStage, _mdl_order_ascending, esprit_poles, mdl_order
+
+C = 299_792_458.0
+CFG = default_config()
+GRID = make_grid((-0.4, 0.4), (0.20, 0.42), 16, 64)
+BF = Beamformer(CFG, GRID)
+
+
+def _signal(echoes: list[tuple[float, complex, float]], sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """r[m, k] = sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) + complex white noise of std ``sigma``."""
+    f = np.asarray(CFG.freqs_hz)[None, :]
+    m = np.arange(CFG.num_rx)[:, None]
+    d = C / CFG.center_freq_hz / 2.0
+    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
+    for r_m, amp, ang in echoes:
+        x += amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
+    return x + sigma / math.sqrt(2) * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+
+
+def _spectrum(x: np.ndarray, index: int) -> Spectrum:
+    r = x.astype(np.complex64)
+    return Spectrum(power=BF.power(r), grid=GRID, r=r, frame_index=index)
+
+
+def _esprit_poles_literal(y: np.ndarray, max_order: int) -> np.ndarray:
+    """The textbook steps, as the stage first had them: Hankel of every channel side by side, forward-backward
+    covariance, ``numpy.linalg.eigh``, sorted MDL (:func:`mdl_order`), LS rotational invariance, eigvals."""
+    n_ch, n = y.shape
+    n_rows = n // 2
+    n_cols = n - n_rows + 1
+    h = np.concatenate([np.array([y[c, i : i + n_cols] for i in range(n_rows)]) for c in range(n_ch)], axis=1)
+    cov = h @ h.conj().T
+    cov = cov + np.conj(cov[::-1, ::-1])
+    lam, vec = np.linalg.eigh(cov)
+    p = mdl_order(lam, 2 * h.shape[1], min(max_order, n_rows - 1))
+    if p == 0:
+        return np.zeros(0, dtype=complex)
+    us = vec[:, ::-1][:, :p]
+    phi = np.linalg.lstsq(us[:-1], us[1:], rcond=None)[0]
+    return np.linalg.eigvals(phi)
+
+
+def test_mdl_prefix_sums_equal_the_sorted_form() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n_l = int(rng.integers(4, 20))
+        n_sig = int(rng.integers(0, n_l))
+        lam = np.sort(np.concatenate([rng.uniform(50, 5000, n_sig), rng.uniform(0.5, 1.5, n_l - n_sig)]))
+        n_snap = int(rng.integers(8, 200))
+        cap = int(rng.integers(1, n_l))
+        assert _mdl_order_ascending(lam, n_snap, cap) == mdl_order(lam[rng.permutation(n_l)], n_snap, cap)
+
+
+def test_esprit_poles_equal_the_literal_steps() -> None:
+    """Random multi-channel exponentials: same order, same poles (to 1e-9) as the literal form."""
+    rng = np.random.default_rng(4)
+    for _ in range(60):
+        n_p = int(rng.integers(1, 4))
+        n = int(rng.integers(16, 40))
+        z = np.exp(1j * np.sort(rng.uniform(-1.5, 1.5, n_p)))
+        # well separated poles (the literal and the fast LS solves may differ by rounding only)
+        if n_p > 1 and np.min(np.diff(np.angle(z))) < 0.3:
+            continue
+        amps = rng.standard_normal((4, n_p)) + 1j * rng.standard_normal((4, n_p))
+        y = amps @ (z[:, None] ** np.arange(n)) + 0.02 * (
+            rng.standard_normal((4, n)) + 1j * rng.standard_normal((4, n))
+        )
+        fast = np.sort_complex(esprit_poles(y, None, 5))
+        slow = np.sort_complex(_esprit_poles_literal(y, 5))
+        assert fast.shape == slow.shape and fast.size >= n_p
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
+
+
+def _stage() -> EspritStage:
+    return EspritStage(CFG, GRID)
+
+
+def test_column_rows_are_the_columns_as_rows() -> None:
+    st = _stage()
+    rng = np.random.default_rng(5)
+    lo, hi = st.range_window
+    om = st.beta * rng.uniform(lo, hi, 5)
+    sp = rng.uniform(-0.5, 0.5, 5)
+    v, dv = st._columns(om, sp, True)  # [M, nb, P] each
+    rows = st._column_rows(om, sp)  # [M, 2P, nb]
+    np.testing.assert_allclose(rows[:, ::2], v.transpose(0, 2, 1), rtol=1e-12, atol=1e-12 * np.abs(v).max())
+    np.testing.assert_allclose(rows[:, 1::2], dv.transpose(0, 2, 1), rtol=1e-12, atol=1e-12 * np.abs(dv).max())
+
+
+@pytest.mark.parametrize("n_fixed", [0, 1, 3, 5])
+@pytest.mark.parametrize("prior", ["held", "released", "mixed"])
+def test_fast_fit_equals_the_literal_fit(n_fixed: int, prior: str) -> None:
+    """Random echoes (at least 0.6 bin from each other), random starts
+    within 0.3 bin: the reduced fit returns the literal fit's poles, angles, amplitudes, noise and misfit."""
+    st = _stage()
+    rng = np.random.default_rng(10 + n_fixed + 100 * len(prior))
+    lo, hi = st.range_window
+    n_checked = 0
+    for _ in range(25):
+        n_free = int(rng.integers(0, min(3, 7 - n_fixed) + 1))
+        slots = lo + st.bin_m * (0.3 + 0.7 * np.arange(7))  # 0.7 bin apart, inside the window
+        r_all = slots[rng.permutation(7)[: n_free + n_fixed]] + rng.uniform(-0.05, 0.05, n_free + n_fixed) * st.bin_m
+        idx = rng.permutation(r_all.size)
+        r_free, r_fix = r_all[idx[:n_free]], r_all[idx[n_free:]]
+        ang = rng.uniform(-0.4, 0.4, r_all.size)
+        amp = rng.uniform(1.0, 5.0, r_all.size) * np.exp(2j * np.pi * rng.uniform(size=r_all.size))
+        echoes = list(zip(np.concatenate([r_free, r_fix]), amp, ang, strict=True))
+        x = _signal(echoes, 0.05 * math.sqrt(CFG.num_samples), rng)
+        yb = x.astype(np.complex64).astype(np.complex128) @ st._basis_c
+        sin_fix = np.sin(ang[n_free:])
+        om_fix = st.beta * r_fix - 0.25 * (st.n_rx - 1) * st.spacing_m * sin_fix * st.beta  # array-centre poles
+        # prior means near the true per-antenna amplitudes (fitted once with the poles known)
+        mean = st._fit_reference(
+            yb, np.zeros(0), om_fix, sin_fix, np.zeros((n_fixed, st.n_rx)), np.zeros(n_fixed), None
+        )[3]
+        w = {
+            "held": np.full(n_fixed, 3.0),
+            "released": np.zeros(n_fixed),
+            "mixed": rng.choice([0.0, 0.5, 20.0], n_fixed),
+        }[prior]
+        om0 = st.beta * r_free + rng.uniform(-0.3, 0.3, n_free) * st.bin_omega
+        for noise_var in (None, 0.01):
+            fast = st._fit(yb, om0, om_fix, sin_fix, mean, w, noise_var)
+            cost_fast = st._last_cost
+            slow = st._fit_reference(yb, om0, om_fix, sin_fix, mean, w, noise_var)
+            cost_slow = st._last_cost
+            om, sp, a_free, a_fix, nv, om_std = fast
+            assert om.shape == slow[0].shape and a_fix.shape == slow[3].shape
+            np.testing.assert_allclose(om, slow[0], rtol=0, atol=1e-7 * st.bin_omega)
+            np.testing.assert_allclose(sp, slow[1], rtol=0, atol=1e-7)
+            scale = max(np.abs(slow[2]).max(initial=0), np.abs(slow[3]).max(initial=0), 1e-30)
+            np.testing.assert_allclose(a_free, slow[2], rtol=0, atol=1e-7 * scale)
+            np.testing.assert_allclose(a_fix, slow[3], rtol=0, atol=1e-7 * scale)
+            assert nv == pytest.approx(slow[4], rel=1e-7)
+            assert cost_fast == pytest.approx(cost_slow, rel=1e-7)
+            np.testing.assert_allclose(om_std, slow[5], rtol=1e-5)
+            n_checked += 1
+    assert n_checked == 50
+
+
+def _pour_frames(rng: np.random.Generator) -> tuple[list[Spectrum], list[Spectrum], list[float]]:
+    """Pre-pour frames (surface 0.30 m, rim 0.21 m, a strong table echo at 0.36 m) and a pour: the surface
+    rises 0.30 -> 0.26 m over 60 frames, the table echo fades out half-way (covered: H1's case)."""
+    sigma = 0.03 * math.sqrt(CFG.num_samples)
+    rim, table = (0.212, 0.8, -0.05), (0.362, 1.5, 0.1)
+    pre = [_spectrum(_signal([(0.30, 1.0, 0.02), rim, table], sigma, rng), i) for i in range(10)]
+    frames, priors = [], []
+    for k in range(60):
+        r_s = 0.30 - 0.04 * k / 59
+        tab = (table[0], table[1] * max(0.0, 1.0 - k / 30), table[2])
+        frames.append(_spectrum(_signal([(r_s, 1.0, 0.02), rim, tab], sigma, rng), 10 + k))
+        priors.append(r_s + 0.001)
+    return pre, frames, priors
+
+
+def _run(stage: EspritStage, pre: list[Spectrum], frames: list[Spectrum], priors: list[float]) -> list[list]:
+    stage.learn_static(pre, surface_range_m=0.30)
+    return [stage.measure(s, p) for s, p in zip(frames, priors, strict=True)]
+
+
+@pytest.mark.parametrize("warm_needs_fit", [False, True])
+def test_stage_equals_the_stage_with_the_literal_fit(monkeypatch: pytest.MonkeyPatch, warm_needs_fit: bool) -> None:
+    """A pour over learned clutter, frame by frame: the same candidates (ranges to 1e-7 m, labels, amplitudes
+    to 1e-6) from the fast stage as from the same stage with the literal fit and the literal ESPRIT."""
+    pre, frames, priors = _pour_frames(np.random.default_rng(7))
+    fast_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
+    released = []
+    inner = fast_stage._fit
+
+    def counting_fit(yb, om, om_c, sin_c, mean_c, w_c, nv):  # noqa: ANN001, ANN202
+        released.append(om_c.size > 0 and not np.any(w_c))
+        return inner(yb, om, om_c, sin_c, mean_c, w_c, nv)
+
+    fast_stage._fit = counting_fit  # type: ignore[method-assign]
+    fast = _run(fast_stage, pre, frames, priors)
+    assert any(released)  # H1 (every static amplitude released) was fitted
+    slow_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
+    slow_stage._fit = slow_stage._fit_reference  # type: ignore[method-assign]
+    monkeypatch.setattr(esprit_mod, "esprit_poles", lambda y, order, max_order: _esprit_poles_literal(y, max_order))
+    slow = _run(slow_stage, pre, frames, priors)
+    labels = set()
+    for a, b in zip(fast, slow, strict=True):
+        assert [c.label for c in a] == [c.label for c in b]
+        labels.update(c.label for c in a)
+        np.testing.assert_allclose([c.range_m for c in a], [c.range_m for c in b], rtol=0, atol=1e-7)
+        np.testing.assert_allclose([abs(c.amplitude) for c in a], [abs(c.amplitude) for c in b], rtol=1e-6)
+    assert {"echo", "clutter"} <= labels  # both kinds occur: the comparison covers both
