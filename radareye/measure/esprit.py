@@ -86,6 +86,21 @@ from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
 from radareye.measure.base import Candidate, MeasureError, MeasureStage, StaticModel, check_r
 
 
+@functools.cache
+def _lapack():  # noqa: ANN202 - scipy.linalg.lapack, imported on first use
+    from scipy.linalg import lapack
+
+    return lapack
+
+
+def _solve_pd_real(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """:func:`_solve_pd` for a real ``gram`` and ``rhs`` (no type dispatch)."""
+    _, x, info = _lapack().dposv(gram, rhs)
+    if info != 0:
+        return np.linalg.lstsq(gram, rhs, rcond=None)[0]
+    return x
+
+
 def _solve_pd(gram: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Solve gram @ x = rhs for a Hermitian positive-definite ``gram`` (LAPACK ?posv, Cholesky; far less
     call overhead than ``numpy.linalg.solve`` on these tiny systems). Falls back to a least-squares solve
@@ -141,6 +156,14 @@ def _mdl_consts(n_l: int, cap: int, n_snapshots: int) -> tuple[np.ndarray, np.nd
 
 
 @functools.lru_cache(maxsize=64)
+def _block_diag_index(n_blocks: int, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) int [n_blocks * size * size] of the entries of ``n_blocks`` diagonal blocks [size, size] of
+    an [n_blocks * size, n_blocks * size] matrix, in the C order of a [n_blocks, size, size] array."""
+    b, i, j = np.meshgrid(np.arange(n_blocks), np.arange(size), np.arange(size), indexing="ij")
+    return (b * size + i).ravel(), (b * size + j).ravel()
+
+
+@functools.lru_cache(maxsize=64)
 def _hankel_index(n_rows: int, n_cols: int) -> np.ndarray:
     """int [n_rows, n_cols] index i + j of the Hankel matrix of one channel."""
     return np.arange(n_rows)[:, None] + np.arange(n_cols)[None, :]
@@ -168,8 +191,7 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     cov = h @ h.conj().T
     cov = cov + np.conj(cov[::-1, ::-1])  # forward-backward average (poles on the unit circle)
     n_snap = 2 * h.shape[1]
-    from scipy.linalg import lapack
-
+    lapack = _lapack()
     lam, vec, info = lapack.zheevd(cov)  # ascending eigenvalues
     if info != 0:
         lam, vec = np.linalg.eigh(cov)
@@ -180,7 +202,10 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
     u = vec[:, ::-1]
     us = u[:, :p]
     u1 = us[:-1]
-    phi = _solve_pd(u1.conj().T @ u1, u1.conj().T @ us[1:])  # least-squares rotational invariance
+    u1h = u1.conj().T
+    _, phi, info = lapack.zposv(u1h @ u1, u1h @ us[1:])  # least-squares rotational invariance (as _solve_pd)
+    if info != 0:
+        phi = _solve_pd(u1h @ u1, u1h @ us[1:])
     if p == 1:
         return phi[0].astype(np.complex128)
     z, _, _, info = lapack.zgeev(phi, compute_vl=0, compute_vr=0)  # numpy's eigvals, less call overhead
@@ -240,7 +265,7 @@ class EspritStage(MeasureStage):
         release_sigma: float = 5.0,
         exclude_bins: float = 0.5,
         warm_frames: int = 8,
-        warm_needs_fit: bool = False,
+        warm_needs_fit: bool = True,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -277,6 +302,7 @@ class EspritStage(MeasureStage):
         self.bin_m = cfg.range_resolution_m
         self.bin_omega = 2.0 * math.pi / n_k
         self._kappa = self.beta * self.spacing_m / 2.0  # pole shift per antenna per unit sin(angle)
+        self._m_kappa = (self._m_c * self._kappa)[:, None]  # [M, 1]
         lo, hi = self.range_window
         self.omega_c = self.beta * 0.5 * (lo + hi)
         half_bins = 0.5 * (hi - lo) / self.bin_m + float(guard_bins)
@@ -320,6 +346,7 @@ class EspritStage(MeasureStage):
         self._proj64 = self._proj.astype(np.complex64)
         # tables of the model column and its derivatives over the band (see _columns)
         self._tab_h = self.bin_omega / 128.0
+        self._tab_ih = 1.0 / self._tab_h
         span = (half_bins + 2.0) * self.bin_omega
         self._tab_w0 = self.omega_c - span
         self._tab_n = int(math.ceil(2.0 * span / self._tab_h)) + 1
@@ -385,8 +412,8 @@ class EspritStage(MeasureStage):
     def _column_rows(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
         """The model columns and their derivatives as rows (see :meth:`_columns`): complex [M, 2P, n_basis],
         row 2p = v[m, :, p], row 2p + 1 = its derivative w.r.t. omega_p."""
-        w = (omega[None, :] - self._m_c[:, None] * (self._kappa * sin_phi)[None, :]).ravel()  # [M*P]
-        t = np.minimum(np.maximum((w - self._tab_w0) * (1.0 / self._tab_h), 0.0), self._tab_n - 1.000001)
+        w = (omega - self._m_kappa * sin_phi).ravel()  # [M*P]
+        t = np.minimum(np.maximum((w - self._tab_w0) * self._tab_ih, 0.0), self._tab_n - 1.000001)
         i = t.astype(np.int64)
         powers = ((t - i)[:, None] ** self._pow)[:, None, :]  # [M*P, 1, 4]: 1, s, s^2, s^3
         return (powers @ self._tab_vd_poly[i]).reshape(self.n_rx, 2 * omega.shape[0], self.n_basis)
@@ -398,6 +425,13 @@ class EspritStage(MeasureStage):
             return np.zeros(amps.shape[0])
         step = np.angle((amps[:, 1:] * amps[:, :-1].conj()).sum(axis=1))
         return (step * self._sin_per_step).clip(-1.0, 1.0)
+
+    def _sin_phi_mp(self, coef: np.ndarray) -> np.ndarray:
+        """:meth:`_sin_phi` of the amplitudes given as complex [M, P] (the same products and sums)."""
+        if self.n_rx < 2:
+            return np.zeros(coef.shape[1])
+        z = (coef[1:] * coef[:-1].conj()).sum(axis=0)
+        return np.minimum(np.maximum(np.arctan2(z.imag, z.real) * self._sin_per_step, -1.0), 1.0)
 
     def _fit_reference(
         self,
@@ -523,7 +557,7 @@ class EspritStage(MeasureStage):
 
         Returns:
             (a_q [M, n_basis, Q] the fixed columns, conj(N_d) [M, n_basis, n_basis], conj(N) [M, n_basis + Q,
-            n_basis], Q_f [M, n_basis + Q, Q], R [M, Q, Q]).
+            n_basis], (R^-1 Q_f^H)^T [M, n_basis + Q, Q]).
         """
         key = (omega_fix.tobytes(), sin_fix.tobytes(), np.asarray(prior_w, dtype=np.float64).tobytes())
         hit = self._fixed_cache.get(key)
@@ -537,7 +571,11 @@ class EspritStage(MeasureStage):
         f[:, nb + np.arange(q), np.arange(q)] = prior_w
         qmat, r = np.linalg.qr(f, mode="complete")
         n_c = np.ascontiguousarray(qmat[:, :, q:].conj())
-        out = (a_q, np.ascontiguousarray(n_c[:, :nb]), n_c, np.ascontiguousarray(qmat[:, :, :q]), r[:, :q])
+        # c_q = R^-1 Q_f^H (b - [V; 0] c_p): the rows of (R^-1 Q_f^H)^T, [M, n_basis + Q, Q]
+        k_t = np.ascontiguousarray(
+            (np.linalg.inv(r[:, :q]) @ qmat[:, :, :q].conj().transpose(0, 2, 1)).transpose(0, 2, 1)
+        )
+        out = (a_q, np.ascontiguousarray(n_c[:, :nb]), n_c, k_t)
         if len(self._fixed_cache) >= 8:
             self._fixed_cache.clear()
         self._fixed_cache[key] = out
@@ -568,7 +606,7 @@ class EspritStage(MeasureStage):
         nb = self.n_basis
         n_m = self.n_rx
         if q:
-            a_q, nd_c, n_c, q_f, r_q = self._fixed_basis(omega_fix, sin_fix, prior_w)
+            a_q, nd_c, n_c, k_t = self._fixed_basis(omega_fix, sin_fix, prior_w)
             b = np.empty((n_m, nb + q), dtype=np.complex128)  # per antenna: data, then prior rows
             b[:, :nb] = yb
             b[:, nb:] = (prior_w[:, None] * prior_mean).T
@@ -584,16 +622,22 @@ class EspritStage(MeasureStage):
         c = np.zeros((n_m, 0), dtype=np.complex128)
         y_rows = np.zeros((n_m, 0, nb), dtype=np.complex128)
         final = p == 0
+        lapack = _lapack()
+        bd_rows, bd_cols = _block_diag_index(n_m, p)
         for it in range(self.n_iter + 2) if p else ():
             y_rows = self._column_rows(om, sp)  # [M, 2P, nb]: rows v_0, dv_0, v_1, dv_1, ...
             yr = y_rows @ nd_c if q else y_rows
             ut, dut = yr[:, ::2], yr[:, 1::2]  # [M, P, nb] (rows: the reduced columns and derivatives)
-            uc = ut.conj()
-            w_rows = np.concatenate([beta[:, None, :], dut], axis=1)  # [M, 1+P, nb]
-            try:
-                sol = np.linalg.solve(uc @ ut.transpose(0, 2, 1), uc @ w_rows.transpose(0, 2, 1))  # [M, P, 1+P]
-            except np.linalg.LinAlgError:
+            # one product for U^H [beta | U | dU]: column 0 beta, 1 + 2p u_p, 2 + 2p du_p
+            g = ut.conj() @ np.concatenate([beta[:, None, :], yr], axis=1).transpose(0, 2, 1)  # [M, P, 1 + 2P]
+            # U^+ [beta | dU] for every antenna at once: one Cholesky solve of the block-diagonal system (the
+            # blocks' factors are those of each antenna's [P, P] system: the zeros between them stay zero)
+            bd = np.zeros((n_m * p, n_m * p), dtype=np.complex128)
+            bd[bd_rows, bd_cols] = g[:, :, 1::2].reshape(-1)
+            _, sol, info = lapack.zposv(bd, g[:, :, ::2].reshape(n_m * p, 1 + p))
+            if info != 0:  # not numerically positive definite (coincident columns): the literal form decides
                 return self._fit_reference(yb, omega_free, omega_fix, sin_fix, prior_mean, prior_w, noise_var)
+            sol = sol.reshape(n_m, p, 1 + p)  # [M, P, 1+P]
             c = sol[:, :, 0]  # [M, P]
             if final:
                 break
@@ -614,24 +658,24 @@ class EspritStage(MeasureStage):
             jac_c = jac.conj()
             gram_j = (jac_c @ jac.T).real
             grad = (jac_c @ res.ravel()).real
-            delta = _solve_pd(gram_j, grad)
-            d_max = float(np.max(np.abs(delta)))  # NaN or inf unless every entry is finite
+            delta = _solve_pd_real(gram_j, grad)
+            d_max = float(np.abs(delta).max())  # NaN or inf unless every entry is finite
             if not math.isfinite(d_max):
                 break
             scale = min(1.0, step_max / max(d_max, 1e-300))
             step = delta * scale
             best = (cost, om, sp, step)  # om, sp are rebound below, never changed in place
             om = om + step
-            sp = self._sin_phi(c.T)
+            sp = self._sin_phi_mp(c)
             if d_max * scale < tol:  # = max |step| (scaling by a positive number keeps the order)
                 break  # converged: the amplitudes of this evaluation stand (the pole moved < tol)
             final = it >= self.n_iter - 1
         # the full residual at the last evaluation: fixed amplitudes from R c_q = Q_f^H (b - [V; 0] c_p)
         model_free = (c[:, None, :] @ y_rows[:, ::2])[:, 0]  # [M, nb]: V c_p
         if q:
-            rhs_q = (b[:, None, :] @ q_f.conj())[:, 0] - (model_free[:, None, :] @ q_f[:, :nb].conj())[:, 0]
-            c_q = np.linalg.solve(r_q, rhs_q[:, :, None])[:, :, 0]  # [M, Q]
-            res = yb - model_free - (a_q @ c_q[:, :, None])[:, :, 0]
+            b[:, :nb] -= model_free
+            c_q = (b[:, None, :] @ k_t)[:, 0]  # [M, Q]
+            res = b[:, :nb] - (a_q @ c_q[:, :, None])[:, :, 0]
             res_prior = prior_w[None, :] * (prior_mean.T - c_q)
             self._last_cost = float(np.vdot(res, res).real + np.vdot(res_prior, res_prior).real)
         else:
@@ -643,14 +687,19 @@ class EspritStage(MeasureStage):
         nv = rss / dof if noise_var is None else float(noise_var)
         om_std = np.full(p, math.nan)
         if p and gram_j is not None:
-            try:
-                om_std = np.sqrt(np.maximum(np.diag(np.linalg.inv(gram_j)), 0.0) * nv / 2.0)
-            except np.linalg.LinAlgError:
-                pass
-        amps = c.T  # [P, M]
+            chol, info = _lapack().dpotrf(gram_j)
+            if info == 0:
+                inv, info = _lapack().dpotri(chol)
+            if info == 0:  # dpotri fills the upper triangle: its diagonal is that of inv(gram_j)
+                om_std = np.sqrt(np.maximum(inv.diagonal(), 0.0) * (nv / 2.0))
+            else:
+                try:
+                    om_std = np.sqrt(np.maximum(np.diag(np.linalg.inv(gram_j)), 0.0) * nv / 2.0)
+                except np.linalg.LinAlgError:
+                    pass
         if p:
-            sp = self._sin_phi(amps)
-        return om, sp, amps, c_q.T, nv, om_std
+            sp = self._sin_phi_mp(c)
+        return om, sp, c.T, c_q.T, nv, om_std
 
     def _in_band(self, omega: np.ndarray, guard_bins: float = 0.5) -> np.ndarray:
         """Poles whose range lies in the range window widened by ``guard_bins`` on each side."""
@@ -695,9 +744,10 @@ class EspritStage(MeasureStage):
         if omega.shape[0] < 2:
             return omega
         gap = self.min_sep_bins * self.bin_omega
-        groups = np.concatenate([[0], np.cumsum(np.diff(omega) > gap)])
-        if groups[-1] == omega.shape[0] - 1:
+        apart = np.diff(omega) > gap
+        if apart.all():  # no neighbours to merge (the usual case)
             return omega
+        groups = np.concatenate([[0], np.cumsum(apart)])
         return np.array([omega[groups == g].mean() for g in range(groups[-1] + 1)])
 
     def _candidates(
@@ -713,7 +763,7 @@ class EspritStage(MeasureStage):
             return []
         rng_m = self._omega_to_range(omega, sin_phi).tolist()
         steer = np.exp(1j * self._steer_phase * sin_phi[:, None])  # removes the array phase of each echo
-        a_mean = np.mean(amps * steer, axis=1)
+        a_mean = (amps * steer).sum(axis=1) / amps.shape[1]  # = np.mean (the same sum, then the division)
         score = (np.abs(a_mean) ** 2 / noise_var if noise_var > 0 else np.full(omega.shape[0], math.nan)).tolist()
         ang = np.arcsin(sin_phi).tolist()
         std = (om_std / self.beta).tolist()
