@@ -138,21 +138,27 @@ def mdl_order(eigvals: np.ndarray, n_snapshots: int, max_order: int) -> int:
 
 
 def _mdl_order_ascending(lam_asc: np.ndarray, n_snapshots: int, max_order: int) -> int:
-    """:func:`mdl_order` for eigenvalues already in ascending order (LAPACK's ``?heevd``): no sort, and the
-    tails' sums are the prefix sums of the ascending values (the same additions in the same order)."""
-    lam = np.maximum(lam_asc, 1e-300)
-    n_l = lam.shape[0]
-    p, n_tail, last, penalty = _mdl_consts(n_l, min(max_order, n_l - 1), n_snapshots)
-    log_ratio = np.cumsum(np.log(lam))[last] / n_tail - np.log(np.cumsum(lam)[last] / n_tail)
-    return int(p[int(np.argmin(penalty - n_snapshots * n_tail * log_ratio))])
-
-
-@functools.lru_cache(maxsize=64)
-def _mdl_consts(n_l: int, cap: int, n_snapshots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(orders p [cap + 1], tail lengths L - p, index L - 1 - p of each tail's sum in the ascending prefix
-    sums, the MDL penalty p (2L - p) log(N) / 2) for :func:`_mdl_order_ascending`."""
-    p = np.arange(cap + 1)
-    return p, n_l - p, n_l - 1 - p, 0.5 * p * (2 * n_l - p) * math.log(n_snapshots)
+    """:func:`mdl_order` for eigenvalues already in ascending order (LAPACK's ``?heevd``), in plain floats (a
+    dozen values: no array overhead): the tails' sums are the prefix sums of the ascending values, added in
+    the same order as :func:`mdl_order`'s cumulative sums; the first minimum wins, as ``argmin``."""
+    lam = [x if x > 1e-300 else 1e-300 for x in lam_asc.tolist()]
+    n_l = len(lam)
+    cum, cum_log = [], []
+    acc = acc_log = 0.0
+    for x in lam:
+        acc += x
+        acc_log += math.log(x)
+        cum.append(acc)
+        cum_log.append(acc_log)
+    log_n = math.log(n_snapshots)
+    best_p, best = 0, math.inf
+    for p in range(min(max_order, n_l - 1) + 1):
+        n_tail = n_l - p
+        log_ratio = cum_log[n_tail - 1] / n_tail - math.log(cum[n_tail - 1] / n_tail)
+        cost = -n_snapshots * n_tail * log_ratio + 0.5 * p * (2 * n_l - p) * log_n
+        if cost < best:
+            best_p, best = p, cost
+    return best_p
 
 
 @functools.lru_cache(maxsize=64)
@@ -720,7 +726,7 @@ class EspritStage(MeasureStage):
         if prior_range_m is None or not math.isfinite(prior_range_m):
             return omega
         w_p = self.beta * float(prior_range_m)
-        if omega.shape[0] and np.min(np.abs(omega - w_p)) <= self.seed_bins * self.bin_omega:
+        if omega.shape[0] and np.abs(omega - w_p).min() <= self.seed_bins * self.bin_omega:
             return omega
         return np.sort(np.append(omega, w_p))
 
@@ -731,7 +737,7 @@ class EspritStage(MeasureStage):
         om, _, amps, _, nv, _ = fit
         if om.shape[0] == 0:
             return fit
-        snr = self.n_k * np.sum(np.abs(amps) ** 2, axis=1) / max(nv, 1e-300)
+        snr = self.n_k * (np.abs(amps) ** 2).sum(axis=1) / max(nv, 1e-300)
         weak = snr < self.min_snr
         if not weak.any():
             return fit
@@ -908,7 +914,7 @@ class EspritStage(MeasureStage):
             om_free0 = fit[0]
             lost = prior_range_m is not None and (
                 om_free0.shape[0] == 0
-                or np.min(np.abs(om_free0 - self.beta * float(prior_range_m))) > self.seed_bins * self.bin_omega
+                or np.abs(om_free0 - self.beta * float(prior_range_m)).min() > self.seed_bins * self.bin_omega
             )
             if warm and (lost or misfit > chi2_max):
                 warm = False  # the previous echoes no longer explain the frame: start from ESPRIT
@@ -922,23 +928,19 @@ class EspritStage(MeasureStage):
         # static echo's amplitude is released and an echo that has vanished leaves the model. Tried when H0
         # looks wrong: a free pole sits on a static echo, the misfit is too large for noise, or no free echo
         # is near the prior. The data decide: penalized misfit + 2 per real parameter (AIC).
-        near = (
-            np.min(np.abs(omega0[:, None] - om_c[None, :]), axis=1) < gap
-            if omega0.shape[0]
-            else np.zeros(0, dtype=bool)
-        )
+        near = np.abs(omega0[:, None] - om_c[None, :]).min(axis=1) < gap if omega0.shape[0] else np.zeros(0, dtype=bool)
         if near.any() or lost or misfit > chi2_max:
             raw = self._initial_poles(y, self.max_order)
-            on_c = np.min(np.abs(raw[:, None] - om_c[None, :]), axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
+            on_c = np.abs(raw[:, None] - om_c[None, :]).min(axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
             om1 = raw[~on_c]
-            if prior_range_m is None or np.min(np.abs(om_c - self.beta * float(prior_range_m))) >= gap:
+            if prior_range_m is None or np.abs(om_c - self.beta * float(prior_range_m)).min() >= gap:
                 om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
             rel1 = np.ones(n_q, dtype=bool)
             w1 = np.zeros(n_q)
             fit1 = self._prune(
                 self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1
             )
-            snr_c = self.n_k * np.sum(np.abs(fit1[3]) ** 2, axis=1) / st.noise_var
+            snr_c = self.n_k * (np.abs(fit1[3]) ** 2).sum(axis=1) / st.noise_var
             keep1 = snr_c >= self.drop_snr
             if not keep1.all():
                 fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
@@ -950,7 +952,7 @@ class EspritStage(MeasureStage):
         om_k, sin_k, mean_k = om_c[keep_c], self._static_sin[keep_c], st.amplitudes[keep_c]
         om, sp, amps, amps_c, nv, om_std = fit
         self._prev_free = om.copy()
-        dev = np.sqrt(np.mean(np.abs(amps_c - mean_k) ** 2, axis=1)) / np.maximum(sig_prior[keep_c], 1e-30)
+        dev = np.sqrt((np.abs(amps_c - mean_k) ** 2).mean(axis=1)) / np.maximum(sig_prior[keep_c], 1e-30)
         changed = released[keep_c] | (dev > self.release_sigma)
         if prior_range_m is not None and math.isfinite(prior_range_m):
             # a static echo is offered as a surface candidate only where the surface is expected (the
