@@ -385,6 +385,7 @@ class EspritStage(MeasureStage):
         self._since_esprit = 0
         self._prev_explained = True
         self._fixed_cache: dict[tuple[bytes, bytes, bytes], tuple] = {}
+        self._fixed_same: tuple | None = None
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -565,9 +566,13 @@ class EspritStage(MeasureStage):
             (a_q [M, n_basis, Q] the fixed columns, conj(N_d) [M, n_basis, n_basis], conj(N) [M, n_basis + Q,
             n_basis], (R^-1 Q_f^H)^T [M, n_basis + Q, Q]).
         """
+        same = self._fixed_same  # the same three arrays as the last call (every frame's H0 and H1): no hashing
+        if same is not None and same[0] is omega_fix and same[1] is sin_fix and same[2] is prior_w:
+            return same[3]
         key = (omega_fix.tobytes(), sin_fix.tobytes(), np.asarray(prior_w, dtype=np.float64).tobytes())
         hit = self._fixed_cache.get(key)
         if hit is not None:
+            self._fixed_same = (omega_fix, sin_fix, prior_w, hit)
             return hit
         q, nb, n_m = omega_fix.shape[0], self.n_basis, self.n_rx
         same = self._static_cols.shape[2] == q and np.array_equal(omega_fix, self._static_omega)
@@ -585,6 +590,7 @@ class EspritStage(MeasureStage):
         if len(self._fixed_cache) >= 8:
             self._fixed_cache.clear()
         self._fixed_cache[key] = out
+        self._fixed_same = (omega_fix, sin_fix, prior_w, out)
         return out
 
     def _fit(
@@ -683,13 +689,13 @@ class EspritStage(MeasureStage):
             c_q = (b[:, None, :] @ k_t)[:, 0]  # [M, Q]
             res = b[:, :nb] - (a_q @ c_q[:, :, None])[:, :, 0]
             res_prior = prior_w[None, :] * (prior_mean.T - c_q)
-            self._last_cost = float(np.vdot(res, res).real + np.vdot(res_prior, res_prior).real)
+            rss = float(np.vdot(res, res).real)
+            self._last_cost = rss + float(np.vdot(res_prior, res_prior).real)
         else:
             c_q = np.zeros((n_m, 0), dtype=np.complex128)
             res = yb - model_free
-            self._last_cost = float(np.vdot(res, res).real)
+            rss = self._last_cost = float(np.vdot(res, res).real)
         dof = max(yb.size - (q + p) * n_m - p, 1)
-        rss = float(np.vdot(res, res).real)
         nv = rss / dof if noise_var is None else float(noise_var)
         om_std = np.full(p, math.nan)
         if p and gram_j is not None:
@@ -786,6 +792,7 @@ class EspritStage(MeasureStage):
         self._static_dec = np.zeros((self.n_rx, 0, self.n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, self.n_basis, 0), dtype=np.complex128)
         self._fixed_cache.clear()
+        self._fixed_same = None
         self._prev_free: np.ndarray | None = None
         self._since_esprit = 0
         self._prev_explained = True
@@ -856,9 +863,11 @@ class EspritStage(MeasureStage):
         self._static_dec_mean = np.einsum("qm,mqn->mn", amps, self._static_dec)  # the mean clutter [M, n_dec]
         self._static_cols = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
         self._fixed_cache.clear()
+        self._fixed_same = None
         # amplitude prior: width = the learned spread plus clutter_drift of the amplitude; weight = sigma / width
         self._static_sig = np.sqrt(amp_std**2 + (self.clutter_drift * np.abs(amps).mean(axis=1)) ** 2)
         self._static_w = math.sqrt(noise_var) / np.maximum(self._static_sig, 1e-30)
+        self._static_w_free = np.zeros(om.shape[0])
         self._prev_free = None
         self._since_esprit = 0
         self._prev_explained = True
@@ -936,7 +945,7 @@ class EspritStage(MeasureStage):
             if prior_range_m is None or np.abs(om_c - self.beta * float(prior_range_m)).min() >= gap:
                 om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
             rel1 = np.ones(n_q, dtype=bool)
-            w1 = np.zeros(n_q)
+            w1 = self._static_w_free  # zeros: every static amplitude released
             fit1 = self._prune(
                 self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1
             )
