@@ -1,0 +1,171 @@
+"""Per-frame cost of the ESPRIT stage on a capture, fast paths against their literal forms, side by side
+(``python -m benchmarks.esprit_profile CAPTURE_DIR [CAPTURE_DIR ...]``).
+
+A capture directory holds capture.bin / capture.cfg (``radareye simulate`` writes one, with scene.json for
+the mount; without scene.json the mount is ``--radar-height`` / ``--container-radius``). For each capture the
+whole pipeline (raw ADC frame -> level, ``Pipeline(cfg, geometry, tracker="physics", measure="esprit")``) runs
+``--rounds`` times in each of two configurations, interleaved:
+
+- ``fast``: the stage as registered;
+- ``literal``: the same stage with ``EspritStage._fit_reference`` (the whole [M, n_basis + Q, Q + P] system
+  solved every Gauss-Newton step) in place of ``_fit`` and ``warm_needs_fit=False`` (a warm start tried
+  after every frame).
+
+Printed: the stage's ``measure`` and the whole pipeline's latency per frame (median, p99 [ms]) of each, their
+ratio, how many frames' levels differ by more than 1e-3 cm, and the two fits replayed on the same recorded
+calls (us per fit, min of 3 rounds). ``--profile`` adds a cProfile listing of ``measure`` (fast). One core:
+BLAS threads are limited to 1 before numpy loads; the machine's load average is printed (shared machines
+vary in absolute time, ratios less).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+
+def _frames_and_geometry(d: Path, height_m: float, radius_m: float) -> tuple[Any, list, Any]:
+    from radareye.dsp.types import MountGeometry
+    from radareye.io.registry import load_source_class
+
+    ns = argparse.Namespace(
+        adc=str(d / "capture.bin"), cfg=str(d / "capture.cfg"), iq_order=None, layout=None, packet_headers=False
+    )
+    ns.adc_bits, ns.device = None, None
+    src = load_source_class("replay").from_args(ns)
+    frames = list(src)
+    meta = json.loads((d / "scene.json").read_text()) if (d / "scene.json").exists() else {}
+    geo = MountGeometry(
+        radar_height_m=float(meta.get("radar_height_m", height_m)),
+        container_radius_m=float(meta.get("container_radius_m", radius_m)),
+        container_height_m=meta.get("container_height_m"),
+    )
+    cfg = src.config
+    src.close()
+    return cfg, frames, geo
+
+
+def _run(cfg: Any, frames: list, geo: Any, literal: bool, record: list | None = None) -> dict[str, np.ndarray]:
+    """One pass of the pipeline over the frames: levels [cm], stage and pipeline seconds per frame."""
+    from radareye.pipeline import Pipeline
+
+    pipe = Pipeline(
+        cfg, geo, tracker="physics", measure="esprit", measure_options={"warm_needs_fit": False} if literal else None
+    )
+    stage = pipe.tracker.stage
+    if literal:
+        stage._fit = stage._fit_reference
+    if record is not None:
+        inner = stage._fit
+
+        def recording_fit(*a: Any) -> Any:
+            record.append(tuple(np.copy(x) if isinstance(x, np.ndarray) else x for x in a))
+            return inner(*a)
+
+        stage._fit = recording_fit
+    t_stage: list[float] = []
+    measure = stage.measure
+
+    def timed_measure(spectrum: Any, prior: Any = None) -> Any:
+        t0 = time.perf_counter()
+        out = measure(spectrum, prior)
+        t_stage.append(time.perf_counter() - t0)
+        return out
+
+    stage.measure = timed_measure
+    levels, t_pipe = [], []
+    for f in frames:
+        t0 = time.perf_counter()
+        est = pipe.process(f)
+        t_pipe.append(time.perf_counter() - t0)
+        levels.append(est.level_cm)
+    return {"levels": np.array(levels), "stage": np.array(t_stage), "pipe": np.array(t_pipe), "obj": stage}
+
+
+def _ms(t: np.ndarray) -> str:
+    return f"median {1e3 * np.median(t):.3f} p99 {1e3 * np.percentile(t, 99):.3f}"
+
+
+def _profile(cfg: Any, frames: list, geo: Any) -> None:
+    """cProfile listing (by own time) of the stage's ``measure`` over one pass of the fast pipeline."""
+    import cProfile
+    import pstats
+
+    from radareye.measure import esprit
+
+    prof = cProfile.Profile()
+    orig = esprit.EspritStage.measure
+
+    def profiled(self: Any, *a: Any) -> Any:
+        prof.enable()
+        try:
+            return orig(self, *a)
+        finally:
+            prof.disable()
+
+    esprit.EspritStage.measure = profiled
+    try:
+        _run(cfg, frames, geo, False)
+    finally:
+        esprit.EspritStage.measure = orig
+    pstats.Stats(prof).sort_stats("tottime").print_stats(15)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("captures", nargs="+", type=Path)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--radar-height", type=float, default=0.30)
+    ap.add_argument("--container-radius", type=float, default=0.04)
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.2f}; times per frame [ms], one BLAS thread")
+    for d in args.captures:
+        cfg, frames, geo = _frames_and_geometry(d, args.radar_height, args.container_radius)
+        fast: list[dict] = []
+        lit: list[dict] = []
+        calls: list = []
+        for k in range(args.rounds):
+            lit.append(_run(cfg, frames, geo, True))
+            fast.append(_run(cfg, frames, geo, False, calls if k == 0 else None))
+        cat = {n: {key: np.concatenate([r[key] for r in runs]) for key in ("stage", "pipe")} for n, runs in
+               (("fast", fast), ("literal", lit))}  # fmt: skip
+        dl = np.abs(fast[0]["levels"] - lit[0]["levels"])
+        dl[np.isnan(fast[0]["levels"]) & np.isnan(lit[0]["levels"])] = 0.0
+        print(f"{d} ({len(frames)} frames)")
+        for n in ("literal", "fast"):
+            print(f"  {n:<8} stage {_ms(cat[n]['stage'])} | pipeline {_ms(cat[n]['pipe'])}")
+        ratio = np.median(cat["literal"]["stage"]) / np.median(cat["fast"]["stage"])
+        print(
+            f"  stage median ratio literal / fast {ratio:.2f}; levels differ > 1e-3 cm on {int(np.sum(~(dl <= 1e-3)))}"
+        )
+        stage = fast[0]["obj"]
+        best = {"_fit_reference": np.inf, "_fit": np.inf}
+        for _ in range(3):
+            for name in best:
+                fn = getattr(type(stage), name)
+                t0 = time.perf_counter()
+                for a in calls:
+                    fn(stage, *a)
+                best[name] = min(best[name], (time.perf_counter() - t0) / max(len(calls), 1))
+        print(
+            f"  {len(calls)} recorded fits replayed: literal {1e6 * best['_fit_reference']:.0f} us, fast "
+            f"{1e6 * best['_fit']:.0f} us per fit (ratio {best['_fit_reference'] / best['_fit']:.2f})"
+        )
+        if args.profile:
+            _profile(cfg, frames, geo)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
