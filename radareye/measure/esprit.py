@@ -64,12 +64,21 @@ elsewhere it stays "clutter", so that a tracker cannot lock onto a fixed range.
 
 With a static model, consecutive frames start from the previous frame's free echoes instead of ESPRIT
 (``warm_frames``) while those still explain the frame (misfit within the learned noise, an echo near the
-prior); otherwise, and at least every ``warm_frames + 1`` frames, ESPRIT runs. Free echoes with an
+prior; tried only after a frame that H0 explained, ``warm_needs_fit``); otherwise, and at least every
+``warm_frames + 1`` frames, ESPRIT runs. Free echoes with an
 integrated SNR below ``min_snr`` are pruned; a free pole is seeded at the prior when
 ESPRIT found none within ``seed_bins`` (one frame's ESPRIT can merge two echoes a fraction of a bin apart).
 
-Cost per frame (typical H0 path): one [M, K] x [K, ~40] product, one Hankel covariance and a [14, 14]
-Hermitian eigenproblem, and 2-3 Gauss-Newton steps on [M, ~13, P+Q] systems with tabulated model columns.
+Cost per frame: one [M, K] x [K, ~40] product; per ESPRIT start (H0 unless warm, H1 whenever tried) one
+Hankel covariance and a [14, 14] Hermitian eigenproblem; per fit 2-3 Gauss-Newton steps on the reduced
+[M, n_basis, P] system (the fixed clutter columns and their prior rows eliminated once per static model: a
+QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with tabulated model columns and one
+block-diagonal Cholesky solve per step. Python call overhead on these small arrays dominates (a step is ~20
+numpy / LAPACK calls, ~40 us on one core). On the simulator's pours nearly every frame fits both H0 and H1 (a
+start pole near the static echo just behind the bottom, and a misfit above what the learned noise explains):
+~0.8 ms per frame for the stage, the fits about half of it and the two ESPRIT starts a quarter; a frame that
+H0 explains from a warm start costs one fit and no ESPRIT (``python -m benchmarks.esprit_profile CAPTURE``
+prints both, with the literal fit side by side).
 """
 
 from __future__ import annotations
@@ -636,6 +645,7 @@ class EspritStage(MeasureStage):
         final = p == 0
         lapack = _lapack()
         bd_rows, bd_cols = _block_diag_index(n_m, p)
+        sp_of_c: np.ndarray | None = None
         for it in range(self.n_iter + 2) if p else ():
             y_rows = self._column_rows(om, sp)  # [M, 2P, nb]: rows v_0, dv_0, v_1, dv_1, ...
             yr = y_rows @ nd_c if q else y_rows
@@ -680,6 +690,7 @@ class EspritStage(MeasureStage):
             om = om + step
             sp = self._sin_phi_mp(c)
             if d_max * scale < tol:  # = max |step| (scaling by a positive number keeps the order)
+                sp_of_c = sp  # the angles of these amplitudes: the returned ones
                 break  # converged: the amplitudes of this evaluation stand (the pole moved < tol)
             final = it >= self.n_iter - 1
         # the full residual at the last evaluation: fixed amplitudes from R c_q = Q_f^H (b - [V; 0] c_p)
@@ -710,7 +721,7 @@ class EspritStage(MeasureStage):
                 except np.linalg.LinAlgError:
                     pass
         if p:
-            sp = self._sin_phi_mp(c)
+            sp = sp_of_c if sp_of_c is not None else self._sin_phi_mp(c)
         return om, sp, c.T, c_q.T, nv, om_std
 
     def _in_band(self, omega: np.ndarray, guard_bins: float = 0.5) -> np.ndarray:
