@@ -52,6 +52,8 @@ CAPTURES = {
     "leakage-4000": (lambda: (np.full(30, 3.5), np.zeros(30, dtype=int)), synth.Scene(leakage_counts=4000.0)),
     "pour-leakage-8000": (_pour, synth.Scene(interferer_db=0.0, leakage_counts=8000.0)),
     "oil-pour": (_pour, synth.Scene(interferer_db=None, gamma_liquid=0.23, liquid_eps_r=2.5)),
+    "pour-12db-0deg": (_pour, synth.Scene(interferer_db=12.0, interferer_angle_rad=0.0)),
+    "strong-rim": (_pour, synth.Scene(interferer_db=None, rim_rel=0.5)),
 }
 
 
@@ -172,6 +174,34 @@ def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     assert s["median"] < 0.2
     assert s["p95"] < 1.0
     assert s["max"] < 2.0
+
+
+@pytest.mark.slow
+def test_physics_pour_with_12db_interferer_on_boresight(runs: _Runs) -> None:
+    """A +12 dB interferer straight below the radar (no angle to tell it by) whose range crosses the surface's:
+    the resolved echoes count alike in the path's cost, so the rate bound and monotone filling keep the
+    surface (measured 0.058 / 0.59 / max 1.21 cm; on the same scene with another noise seed, weighting the
+    candidates by amplitude, the earlier default, the path followed the interferer: p95 7.4 cm)."""
+    level, truth, pouring = runs.one("pour-12db-0deg")
+    s = _stats(level, truth, pouring == 1)
+    print(f"pour 12 dB @0 deg: physics {_fmt(s)}")
+    assert s["median"] < 0.2
+    assert s["p95"] < 1.5
+    assert s["max"] < 2.0
+
+
+@pytest.mark.slow
+def test_physics_strong_rim_without_container_height(runs: _Runs) -> None:
+    """Exact contract (no --container-height), the rim 2.5x stronger than before (each rim point 0.5 of the
+    surface's echo): the empty container's start is the farthest strong echo (the bottom), not the strongest
+    (the rim; 9.6 cm off for the whole capture when it started there). Measured: static 0.002, pouring 0.044 /
+    0.28 / max 0.72 cm."""
+    level, truth, pouring = runs.one("strong-rim")
+    s_static = _stats(level, truth, synth.settled_static(pouring))
+    s_pour = _stats(level, truth, pouring == 1)
+    print(f"strong rim: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
+    assert s_static["median"] < 0.1 and s_static["max"] < 1.0
+    assert s_pour["median"] < 0.2 and s_pour["max"] < 2.0
 
 
 @pytest.mark.slow

@@ -50,6 +50,14 @@ class MeasuredTracker:
             the bottom; allows for an error of the given radar height) [m].
         coast_frames: frames in a row without any candidate for which the last estimate is repeated (at zero
             confidence) before the tracker itself decides (NaN with no candidates).
+        weight_exponent: after the pre-pour frames the tracker sees each candidate with the weight
+            (|A| / max |A|) ** weight_exponent. 0 (default): every resolved echo counts the same and continuity,
+            the rate bound and monotone filling choose the surface; with the amplitude itself (1) a path
+            that followed a stronger interferer from the pour's start outscores the surface's and the best
+            path flips to it (independent synthesizer, +6 dB interferer at 0 deg crossing the surface:
+            pouring p95 6.4 cm with 1, 0.29 cm with 0; +12 dB: 7.4 -> 0.72 cm).
+        start_rel: pre-pour frames offer the tracker only the farthest candidate whose magnitude is at least
+            this fraction of the strongest's (see :meth:`_start_candidates`); 0: all of them.
     """
 
     def __init__(
@@ -61,6 +69,8 @@ class MeasuredTracker:
         rim_guard_m: float = 0.01,
         beyond_bottom_m: float = 0.003,
         coast_frames: int = 10,
+        weight_exponent: float = 0.0,
+        start_rel: float = 0.1,
     ):
         self.stage = stage
         self.tracker = tracker
@@ -71,6 +81,8 @@ class MeasuredTracker:
         self.rim_guard_m = float(rim_guard_m)
         self.beyond_bottom_m = float(beyond_bottom_m)
         self.coast_frames = int(coast_frames)
+        self.start_rel = float(start_rel)
+        self.weight_exponent = float(weight_exponent)
         self._probe_static = type(stage).learn_static is not MeasureStage.learn_static
         h_c = getattr(self.geometry, "container_height_m", None)
         self._rim_range_m = (
@@ -128,6 +140,19 @@ class MeasuredTracker:
             for r, a, amp in zip(model.ranges_m, model.angles_rad, amps, strict=True)
         ]
 
+    def _start_candidates(self, cands: list[Candidate]) -> list[Candidate]:
+        """Pre-pour frames: the one candidate the surface's path starts from. Water is opaque, so everything
+        the radar sees nearer than the surface is above it (rim, gripper, source container) and the surface
+        is the farthest echo not beyond the bottom (those were removed before): the farthest candidate whose
+        magnitude is at least ``start_rel`` of the strongest's. The strongest would be the rim of many empty
+        containers (edge diffraction of the whole ring, in phase at one range)."""
+        if not cands:
+            return cands
+        if self.start_rel <= 0.0:
+            return cands
+        floor = self.start_rel * max(abs(c.amplitude) for c in cands)
+        return [max((c for c in cands if abs(c.amplitude) >= floor), key=lambda c: c.range_m)]
+
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One frame -> level estimate (NaN when none)."""
         cands: list[Candidate] | None = None
@@ -140,12 +165,16 @@ class MeasuredTracker:
         # bottom's corners or the bottom seen through a low-loss liquid
         r_max = self.geometry.radar_height_m + self.beyond_bottom_m
         cands = [c for c in cands if c.range_m <= r_max]
-        if not self._learned and math.isfinite(self._rim_range_m):
-            # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
-            # mount fixes) must not become the start of the surface's path
-            cands = [c for c in cands if abs(c.range_m - self._rim_range_m) > self.rim_guard_m]
+        if not self._learned:
+            if math.isfinite(self._rim_range_m):
+                # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
+                # mount fixes) must not become the start of the surface's path
+                cands = [c for c in cands if abs(c.range_m - self._rim_range_m) > self.rim_guard_m]
+            cands = self._start_candidates(cands)
         if self._candidate_input:
             ranges, angles, amps = candidates_to_arrays(cands)
+            if self._learned and self.weight_exponent != 1.0 and amps.size:
+                amps = (amps / amps.max()) ** self.weight_exponent
             est = self.tracker.update_candidates(ranges, angles, amps, spectrum.time_s)
             if not est.valid and self._coast_left > 0 and self._last_est is not None:
                 # no usable echo this frame (e.g. the surface's echo scattered by the stream): the last
