@@ -204,6 +204,10 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
             kw = dict(pipe_kw)
             if trk_kw:
                 kw["tracker_options"] = trk_kw
+            if spec.overrides_for("stage"):
+                kw["measure_options"] = spec.overrides_for("stage")
+            if spec.overrides_for("driver"):
+                kw["driver_options"] = spec.overrides_for("driver")
             # "physics+esprit": that measurement stage in front; "physics+none": the spectrum only; a plain
             # name: the tracker's default stage (radareye.pipeline.DEFAULT_MEASURE), as `radareye track`
             tracker_name, plus, stage = name.partition("+")

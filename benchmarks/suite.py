@@ -33,6 +33,8 @@ that streams frames in memory (scene -> synthesizer -> pipeline -> every tracker
 Override keys are ``TARGET:KEY``; TARGET is one of :data:`OVERRIDE_TARGETS` (``scenario`` -> the
 ``overrides`` of ``sim.scenario.load_scenario``, ``synth`` -> keyword arguments of the synthesizer,
 ``pipeline`` -> keyword arguments of the pipeline, ``tracker`` -> keyword arguments of every tracker,
+``stage`` / ``driver`` -> keyword arguments of the measurement stage / of the
+:class:`radareye.measure.driver.MeasuredTracker` behind it (trackers that have one),
 ``geometry`` -> fields of the :class:`radareye.dsp.types.MountGeometry` given to the pipeline, ``trial`` ->
 ``duration_s`` / ``n_frames`` / ``interferer_gain_db``: the amplitude of every interfering echo (labels in
 ``benchmarks.runner.INTERFERER_LABELS``: gripper, source container, stream, double bounces) scaled by this
@@ -54,7 +56,7 @@ from radareye.errors import RadarEyeError
 
 SUITES_DIR = Path(__file__).resolve().parent / "suites"
 ROLES = ("static-fill", "pour", "sweep")
-OVERRIDE_TARGETS = ("scenario", "synth", "pipeline", "tracker", "geometry", "trial")
+OVERRIDE_TARGETS = ("scenario", "synth", "pipeline", "tracker", "stage", "driver", "geometry", "trial")
 TRIAL_KEYS = ("duration_s", "n_frames", "interferer_gain_db")
 _NAME_RE = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 _SUITE_KEYS = {

@@ -63,6 +63,8 @@ class Pipeline:
             work on the spectrum). With a stage the clutter default is ``"none"`` (the stage models the static
             clutter itself).
         measure_options: keyword options of the stage (when ``measure`` is given).
+        driver_options: keyword options of the :class:`radareye.measure.driver.MeasuredTracker` that joins the
+            stage and the tracker (when ``measure`` is given).
 
     Attributes:
         last_spectrum: the :class:`Spectrum` of the last processed frame (None after a skipped one).
@@ -80,6 +82,7 @@ class Pipeline:
         clutter_options: dict[str, Any] | None = None,
         measure: str | None = "auto",
         measure_options: dict[str, Any] | None = None,
+        driver_options: dict[str, Any] | None = None,
     ) -> None:
         self.cfg = cfg
         self.geometry = geometry
@@ -109,7 +112,7 @@ class Pipeline:
             from radareye.measure.driver import MeasuredTracker
 
             stage = make_stage(measure, cfg, self.grid, geometry, **(measure_options or {}))
-            self.tracker = MeasuredTracker(stage, self.tracker)
+            self.tracker = MeasuredTracker(stage, self.tracker, **(driver_options or {}))
         self.tracker.set_waveform(cfg.freqs_hz, self.beamformer.spacing_m)
         self.last_spectrum: Spectrum | None = None
         self.frames_skipped = 0

@@ -47,7 +47,8 @@ class MeasuredTracker:
             strongest echo of an empty container and would start the path (a container filled to within
             ~1 cm of its rim before the capture starts is then not found until it moves) [m].
         beyond_bottom_m: candidates farther than the radar height plus this are never offered (a level below
-            the bottom; allows for an error of the given radar height) [m].
+            the bottom; allows for an error of the given radar height), nor any beyond the bottom's edge ring
+            sqrt(H^2 + a^2) less half of ``ring_tol_m`` [m].
         coast_frames: frames in a row without any candidate for which the last estimate is repeated (at zero
             confidence) before the tracker itself decides (NaN with no candidates).
         weight_exponent: after the pre-pour frames the tracker sees each candidate with the weight
@@ -69,7 +70,10 @@ class MeasuredTracker:
         rim_guard_m: float = 0.01,
         beyond_bottom_m: float = 0.003,
         coast_frames: int = 10,
-        weight_exponent: float = 0.0,
+        weight_knee: float = 0.25,
+        static_weight: float = 0.2,
+        static_match_m: float = 5e-4,
+        ring_tol_m: float = 1e-3,
         start_rel: float = 0.1,
     ):
         self.stage = stage
@@ -82,7 +86,15 @@ class MeasuredTracker:
         self.beyond_bottom_m = float(beyond_bottom_m)
         self.coast_frames = int(coast_frames)
         self.start_rel = float(start_rel)
-        self.weight_exponent = float(weight_exponent)
+        self.weight_knee = float(weight_knee)
+        self.static_weight = float(static_weight)
+        self.static_match_m = float(static_match_m)
+        self.ring_tol_m = float(ring_tol_m)
+        h = float(self.geometry.radar_height_m)
+        a = self.geometry.container_radius_m
+        self._r_max_m = h + self.beyond_bottom_m
+        if a is not None and self.ring_tol_m > 0:
+            self._r_max_m = min(self._r_max_m, math.hypot(h, float(a)) - 0.5 * self.ring_tol_m)
         self._probe_static = type(stage).learn_static is not MeasureStage.learn_static
         h_c = getattr(self.geometry, "container_height_m", None)
         self._rim_range_m = (
@@ -140,6 +152,19 @@ class MeasuredTracker:
             for r, a, amp in zip(model.ranges_m, model.angles_rad, amps, strict=True)
         ]
 
+    def _drop_edge_rings(self, cands: list[Candidate]) -> list[Candidate]:
+        """Leave out the edge ring of a resolved surface echo: the liquid surface is a finite mirror of the
+        opening's radius a, whose physical-optics echo is the specular point at R and the ring of its edge at
+        sqrt(R^2 + a^2) (about a^2 / 2R = 3 mm behind at 0.27 m, comparable in strength). A candidate that lies
+        within ``ring_tol_m`` of that range for a nearer candidate is that candidate's ring, not a surface."""
+        a = self.geometry.container_radius_m
+        if self.ring_tol_m <= 0 or a is None or len(cands) < 2:
+            return cands
+        r = np.array([c.range_m for c in cands])
+        ring = np.sqrt(r**2 + float(a) ** 2)  # [C]: the ring range of each candidate
+        is_ring = (np.abs(r[:, None] - ring[None, :]) <= self.ring_tol_m).any(axis=1)
+        return [c for c, drop in zip(cands, is_ring, strict=True) if not drop]
+
     def _start_candidates(self, cands: list[Candidate]) -> list[Candidate]:
         """Pre-pour frames: the one candidate the surface's path starts from. Water is opaque, so everything
         the radar sees nearer than the surface is above it (rim, gripper, source container) and the surface
@@ -153,6 +178,18 @@ class MeasuredTracker:
         floor = self.start_rel * max(abs(c.amplitude) for c in cands)
         return [max((c for c in cands if abs(c.amplitude) >= floor), key=lambda c: c.range_m)]
 
+    def _weights(self, ranges_m: np.ndarray, amps: np.ndarray) -> np.ndarray:
+        """Weights of the candidates in the path's cost (float [C], in [0, 1]): min(1, |A| / (knee max |A|)), so
+        every echo within ``weight_knee`` of the strongest counts alike; a candidate at the range of a learned
+        static echo (within ``static_match_m``; the stage reports a static echo whose amplitude changed as an
+        echo near the tracked surface) gets ``static_weight`` of that."""
+        w = np.minimum(1.0, amps / (self.weight_knee * amps.max())) if self.weight_knee > 0 else np.ones_like(amps)
+        static = getattr(getattr(self.stage, "static", None), "ranges_m", None)
+        if static is not None and np.size(static):
+            near = np.abs(ranges_m[:, None] - np.asarray(static, dtype=np.float64)[None, :]).min(axis=1)
+            w = np.where(near <= self.static_match_m, w * self.static_weight, w)
+        return w
+
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One frame -> level estimate (NaN when none)."""
         cands: list[Candidate] | None = None
@@ -162,9 +199,9 @@ class MeasuredTracker:
         if cands is None:
             cands = self.stage.measure(spectrum, self._prior_m)
         # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
-        # bottom's corners or the bottom seen through a low-loss liquid
-        r_max = self.geometry.radar_height_m + self.beyond_bottom_m
-        cands = [c for c in cands if c.range_m <= r_max]
+        # bottom's edge ring (at sqrt(H^2 + a^2), 2-3 mm beyond H) or the bottom seen through a low-loss liquid
+        r_max = self._r_max_m
+        cands = self._drop_edge_rings([c for c in cands if c.range_m <= r_max])
         if not self._learned:
             if math.isfinite(self._rim_range_m):
                 # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
@@ -173,8 +210,8 @@ class MeasuredTracker:
             cands = self._start_candidates(cands)
         if self._candidate_input:
             ranges, angles, amps = candidates_to_arrays(cands)
-            if self._learned and self.weight_exponent != 1.0 and amps.size:
-                amps = (amps / amps.max()) ** self.weight_exponent
+            if self._learned and amps.size:
+                amps = self._weights(ranges, amps)
             est = self.tracker.update_candidates(ranges, angles, amps, spectrum.time_s)
             if not est.valid and self._coast_left > 0 and self._last_est is not None:
                 # no usable echo this frame (e.g. the surface's echo scattered by the stream): the last
