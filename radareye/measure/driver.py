@@ -8,14 +8,27 @@ tracker=MeasuredTracker(stage, tracker))`` runs beamforming -> surface measureme
     inner = make_tracker("physics", grid, geometry)
     pipe = Pipeline(cfg, geometry, tracker=MeasuredTracker(stage, inner), grid=grid)
 
+It is what ``Pipeline(cfg, geometry)`` builds for the physics tracker by default
+(:data:`radareye.pipeline.DEFAULT_MEASURE`), so also ``radareye track`` and the benchmarks' ``physics``.
+
 Per frame:
 
-1. the first ``pre_frames`` frames are the pre-pour (static) scene: they are kept, and the stage measures
-   them without a clutter model; the inner tracker sees their candidates (its static initialization);
+1. the first ``pre_frames`` frames are the pre-pour (static) scene: they are kept, and their candidates are
+   the echoes of the static fit of all pre-pour frames so far (their coherent mean; stages with a static
+   model), since one frame's own fit merges the bottom, its corners and the table; of those the inner tracker
+   sees one, the start (:meth:`MeasuredTracker._start_candidates`: the farthest echo within 10 % of the
+   strongest's magnitude, the rim excluded when the container height is known);
 2. after them the stage learns the static model from those frames, leaving out the echo at the pre-pour
    surface (the range of ``reset(initial)``'s estimate when given, else the inner tracker's estimate);
 3. from then on every frame's candidates (clutter-labelled ones excluded) go to the inner tracker's
-   ``update_candidates`` with the last estimate's range as the stage's prior.
+   ``update_candidates`` with the last estimate's range as the stage's prior, weighted so that every echo
+   within 12 dB of the strongest counts alike (learned static echoes at a fifth of that): the path's
+   continuity, rate bound and monotone filling choose the surface, not the loudest echo.
+
+Physics limits on every frame: no candidate beyond the bottom (radar height + 3 mm, and short of the bottom's
+edge ring at sqrt(H^2 + a^2)); the edge ring sqrt(R^2 + a^2) of a resolved echo at R is not a surface (the
+finite mirror's physical-optics pair). A frame left without any candidate repeats the last estimate at zero
+confidence for up to ``coast_frames`` frames, then gives NaN.
 
 Inner trackers without ``update_candidates`` get the spectrum itself and the stage refines the estimate:
 the level of the candidate nearest the tracker's range (within ``refine_window_m``) replaces the tracker's.

@@ -106,7 +106,9 @@ Candidates
 :meth:`PhysicsTracker.update_candidates` takes the per-frame (range, angle, amplitude) candidates of a surface
 measurement stage (issue #10) instead of a spectrum: they are rasterized onto the grid
 (:func:`candidates_to_power`) so the same DP applies, and the level comes from the candidate nearest the
-tracked cell.
+tracked cell when it lies within ``gate_m`` (6 mm) of it; otherwise the reported range moves with the path's
+cell from the last reported one, so that an echo elsewhere in the ridge cannot make the level jump further
+than the rate-bounded path (simulated pours: max error 3.8 -> 1.0 cm).
 """
 
 from __future__ import annotations
