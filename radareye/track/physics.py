@@ -610,7 +610,8 @@ class PhysicsTracker(Tracker):
         r_cell = float(self.grid.ranges_m[j])
         k = int(np.argmin(np.abs(ranges_m - r_cell)))
         gate = spread_m if gate_m is None else float(gate_m)
-        if abs(ranges_m[k] - r_cell) <= gate:
+        init = self._updates[-1] == _INIT  # the static start: the cell is not a path yet, nothing to follow
+        if init or abs(ranges_m[k] - r_cell) <= gate:
             r = float(ranges_m[k])
         elif math.isfinite(self._cand_last[0]):
             r = self._cand_last[0] + (r_cell - self._cand_last[1])
