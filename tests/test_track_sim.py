@@ -39,8 +39,11 @@ def _errors(scenario: str) -> dict[str, np.ndarray]:
 @pytest.mark.slow
 def test_physics_keeps_lock_on_a_simulated_pour() -> None:
     err = _errors("pour-basic-v1")
-    assert np.isfinite(err["physics"]).all()
+    # an estimate for every frame once the static start has three frames (a first frame whose only echoes
+    # inside the container are weak against the rim gives none rather than a made-up level)
+    phys = err["physics"][3:]
+    assert np.isfinite(phys).all()
     # peak picking jumps to the stream / source container in some frames; physics never leaves the surface
     assert (err["peak"] > 3.0).sum() >= 2
-    assert err["physics"].max() < 3.0
-    assert np.median(err["physics"]) < 0.5
+    assert phys.max() < 2.0  # measured 1.51 cm (peak: 8.85 cm)
+    assert np.median(phys) < 0.4  # measured 0.25 cm (peak: 0.31 cm)

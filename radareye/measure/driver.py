@@ -64,6 +64,9 @@ class MeasuredTracker:
             sqrt(H^2 + a^2) less half of ``ring_tol_m`` [m].
         coast_frames: frames in a row without any candidate for which the last estimate is repeated (at zero
             confidence) before the tracker itself decides (NaN with no candidates).
+        fallback_m: after the pre-pour frames, when no candidate lies within this distance of the tracked range
+            the spectrum's peak within it is added as one, if its magnitude is at least a quarter of the
+            surface echo's recent magnitude [m].
         weight_exponent: after the pre-pour frames the tracker sees each candidate with the weight
             (|A| / max |A|) ** weight_exponent. 0 (default): every resolved echo counts the same and continuity,
             the rate bound and monotone filling choose the surface; with the amplitude itself (1) a path
@@ -83,6 +86,7 @@ class MeasuredTracker:
         rim_guard_m: float = 0.01,
         beyond_bottom_m: float = 0.003,
         coast_frames: int = 10,
+        fallback_m: float = 0.01,
         weight_knee: float = 0.25,
         static_weight: float = 0.2,
         static_match_m: float = 5e-4,
@@ -98,6 +102,13 @@ class MeasuredTracker:
         self.rim_guard_m = float(rim_guard_m)
         self.beyond_bottom_m = float(beyond_bottom_m)
         self.coast_frames = int(coast_frames)
+        self.fallback_m = float(fallback_m)
+        self._peaks_near: MeasureStage | None = None
+        cfg = getattr(stage, "cfg", None)
+        if cfg is not None and self.grid is not None:
+            from radareye.measure.peak import PeakStage
+
+            self._peaks_near = PeakStage(cfg, self.grid, self.geometry, n_peaks=1, search_bins=0.25)
         self.start_rel = float(start_rel)
         self.weight_knee = float(weight_knee)
         self.static_weight = float(static_weight)
@@ -141,6 +152,7 @@ class MeasuredTracker:
             self._initial_range_m = float(r)
         self._prior_m: float | None = None if math.isnan(self._initial_range_m) else self._initial_range_m
         self._last_est: LevelEstimate | None = None
+        self._surface_mag = 0.0
         self._coast_left = 0
 
     def _pre_pour_candidates(self, spectrum: Spectrum) -> list[Candidate] | None:
@@ -178,17 +190,22 @@ class MeasuredTracker:
         is_ring = (np.abs(r[:, None] - ring[None, :]) <= self.ring_tol_m).any(axis=1)
         return [c for c, drop in zip(cands, is_ring, strict=True) if not drop]
 
-    def _start_candidates(self, cands: list[Candidate]) -> list[Candidate]:
+    def _start_candidates(self, cands: list[Candidate], loudest: float = 0.0) -> list[Candidate]:
         """Pre-pour frames: the one candidate the surface's path starts from. Water is opaque, so everything
         the radar sees nearer than the surface is above it (rim, gripper, source container) and the surface
         is the farthest echo not beyond the bottom (those were removed before): the farthest candidate whose
-        magnitude is at least ``start_rel`` of the strongest's. The strongest would be the rim of many empty
-        containers (edge diffraction of the whole ring, in phase at one range)."""
+        magnitude is at least ``start_rel`` of the strongest's, ``loudest`` included (the magnitude of the
+        strongest echo in the tracker's window before the rim and the echoes beyond the bottom were removed;
+        a frame whose only remaining echoes are weak has no start: NaN rather than a made-up level). The
+        strongest would be the rim of many empty containers (edge diffraction of the whole ring, in phase at
+        one range)."""
         if not cands:
             return cands
         if self.start_rel <= 0.0:
             return cands
-        floor = self.start_rel * max(abs(c.amplitude) for c in cands)
+        floor = self.start_rel * max(loudest, max(abs(c.amplitude) for c in cands))
+        if not any(abs(c.amplitude) >= floor for c in cands):
+            return []
         return [max((c for c in cands if abs(c.amplitude) >= floor), key=lambda c: c.range_m)]
 
     def _weights(self, ranges_m: np.ndarray, amps: np.ndarray) -> np.ndarray:
@@ -214,13 +231,27 @@ class MeasuredTracker:
         # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
         # bottom's edge ring (at sqrt(H^2 + a^2), 2-3 mm beyond H) or the bottom seen through a low-loss liquid
         r_max = self._r_max_m
+        r_lo = float(np.min(self.grid.ranges_m))
+        in_window = [abs(c.amplitude) for c in cands if c.range_m >= r_lo]
+        loudest = max(in_window, default=0.0)  # the start's significance floor counts the rim and the table too
         cands = self._drop_edge_rings([c for c in cands if c.range_m <= r_max])
         if not self._learned:
             if math.isfinite(self._rim_range_m):
                 # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
                 # mount fixes) must not become the start of the surface's path
                 cands = [c for c in cands if abs(c.range_m - self._rim_range_m) > self.rim_guard_m]
-            cands = self._start_candidates(cands)
+            cands = self._start_candidates(cands, loudest)
+        if self._learned and self._prior_m is not None and self._peaks_near is not None:
+            prior = float(self._prior_m)
+            if not any(abs(c.range_m - prior) <= self.fallback_m and c.label != "clutter" for c in cands):
+                # the stage resolved nothing near the surface this frame (e.g. a strong echo just outside its
+                # band spoilt the fit): the spectrum's peak next to the prior stands in
+                floor = 0.25 * self._surface_mag  # a noise peak is no stand-in
+                cands = cands + [
+                    c
+                    for c in self._peaks_near.measure(spectrum, prior)
+                    if abs(c.range_m - prior) <= self.fallback_m and abs(c.amplitude) >= floor
+                ]
         if self._candidate_input:
             ranges, angles, amps = candidates_to_arrays(cands)
             if self._learned and amps.size:
@@ -243,6 +274,10 @@ class MeasuredTracker:
         if est.valid:
             self._prior_m = est.range_m
             self._last_est = est
+            near = [abs(c.amplitude) for c in cands if abs(c.range_m - est.range_m) <= 1e-4]
+            if near:  # the magnitude of the echo taken as the surface (slowly followed)
+                m = max(near)
+                self._surface_mag = m if self._surface_mag == 0.0 else 0.9 * self._surface_mag + 0.1 * m
             self._coast_left = self.coast_frames
         if not self._learned and len(self._pre) >= self.pre_frames:
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
