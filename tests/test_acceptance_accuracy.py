@@ -54,6 +54,7 @@ CAPTURES = {
     "oil-pour": (_pour, synth.Scene(interferer_db=None, gamma_liquid=0.23, liquid_eps_r=2.5)),
     "pour-12db-0deg": (_pour, synth.Scene(interferer_db=12.0, interferer_angle_rad=0.0)),
     "strong-rim": (_pour, synth.Scene(interferer_db=None, rim_rel=0.5)),
+    "mid-pour-start": (lambda: synth.static_then_fill(1, 175, 60, 2.0, 7.0), synth.Scene(interferer_db=0.0)),
 }
 
 
@@ -202,6 +203,19 @@ def test_physics_strong_rim_without_container_height(runs: _Runs) -> None:
     print(f"strong rim: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
     assert s_static["median"] < 0.1 and s_static["max"] < 1.0
     assert s_pour["median"] < 0.2 and s_pour["max"] < 2.0
+
+
+@pytest.mark.slow
+def test_capture_starting_mid_pour(runs: _Runs) -> None:
+    """The capture starts while the level already rises (one still frame at 2 cm): the pre-pour frames the
+    static start averages are not static, the moving surface cancels in their coherent mean, and each frame's
+    own echoes must carry the start. Measured: pouring median 0.076, max 0.76 cm (a single frame read the rim,
+    9 cm off, before the frame's own echoes joined the start's candidates)."""
+    level, truth, pouring = runs.one("mid-pour-start")
+    s = _stats(level, truth, pouring == 1)
+    print(f"mid-pour start: physics {_fmt(s)}")
+    assert s["empty"] == 0
+    assert s["median"] < 0.2 and s["max"] < 2.0
 
 
 @pytest.mark.slow

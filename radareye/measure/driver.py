@@ -223,17 +223,29 @@ class MeasuredTracker:
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One frame -> level estimate (NaN when none)."""
         cands: list[Candidate] | None = None
+        r_lo = float(np.min(self.grid.ranges_m))
+        loudest = 0.0  # the start's significance floor counts the rim and the table too (in the grid's window)
         if not self._learned:
             self._pre.append(spectrum)
             cands = self._pre_pour_candidates(spectrum)
+            if cands is not None:
+                loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
+                # a surface that already moves (a capture starting mid-pour) cancels in the pre-pour frames'
+                # coherent mean: this frame's own echoes join those of the mean; of two within 2 mm the
+                # stronger stays
+                for c in self.stage.measure(spectrum, self._prior_m):
+                    close = [k for k in cands if abs(c.range_m - k.range_m) <= 0.002]
+                    if not close:
+                        cands.append(c)
+                    elif abs(c.amplitude) > max(abs(k.amplitude) for k in close):
+                        cands = [k for k in cands if k not in close] + [c]
         if cands is None:
             cands = self.stage.measure(spectrum, self._prior_m)
         # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
         # bottom's edge ring (at sqrt(H^2 + a^2), 2-3 mm beyond H) or the bottom seen through a low-loss liquid
         r_max = self._r_max_m
-        r_lo = float(np.min(self.grid.ranges_m))
-        in_window = [abs(c.amplitude) for c in cands if c.range_m >= r_lo]
-        loudest = max(in_window, default=0.0)  # the start's significance floor counts the rim and the table too
+        if not self._learned and loudest == 0.0:
+            loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
         cands = self._drop_edge_rings([c for c in cands if c.range_m <= r_max])
         if not self._learned:
             if math.isfinite(self._rim_range_m):

@@ -611,9 +611,9 @@ class PhysicsTracker(Tracker):
         k = int(np.argmin(np.abs(ranges_m - r_cell)))
         gate = spread_m if gate_m is None else float(gate_m)
         init = self._updates[-1] == _INIT  # the static start: the cell is not a path yet, nothing to follow
-        if init or abs(ranges_m[k] - r_cell) <= gate:
+        if abs(ranges_m[k] - r_cell) <= gate:
             r = float(ranges_m[k])
-        elif math.isfinite(self._cand_last[0]):
+        elif not init and math.isfinite(self._cand_last[0]):
             r = self._cand_last[0] + (r_cell - self._cand_last[1])
         else:
             r = r_cell
