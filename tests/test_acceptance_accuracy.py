@@ -208,9 +208,9 @@ def test_physics_strong_rim_without_container_height(runs: _Runs) -> None:
 @pytest.mark.slow
 def test_capture_starting_mid_pour(runs: _Runs) -> None:
     """The capture starts while the level already rises (one still frame at 2 cm): the pre-pour frames the
-    static start averages are not static, the moving surface cancels in their coherent mean, and each frame's
-    own echoes must carry the start. Measured: pouring median 0.076, max 0.76 cm (a single frame read the rim,
-    9 cm off, before the frame's own echoes joined the start's candidates)."""
+    static start averages are not static and the moving surface cancels in their coherent mean. Measured:
+    pouring median 0.071, max 0.95 cm (single frames read the rim, 9 cm off, while the start reported the
+    nearest candidate however far from the start's cell)."""
     level, truth, pouring = runs.one("mid-pour-start")
     s = _stats(level, truth, pouring == 1)
     print(f"mid-pour start: physics {_fmt(s)}")

@@ -230,11 +230,6 @@ class MeasuredTracker:
             cands = self._pre_pour_candidates(spectrum)
             if cands is not None:
                 loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
-                # a surface that already moves (a capture starting mid-pour) cancels in the pre-pour frames'
-                # coherent mean: this frame's own echoes join those of the mean (not within 2 mm of one: the
-                # mean's are the better estimates of a still scene)
-                own = self.stage.measure(spectrum, self._prior_m)
-                cands = cands + [c for c in own if all(abs(c.range_m - k.range_m) > 0.002 for k in cands)]
         if cands is None:
             cands = self.stage.measure(spectrum, self._prior_m)
         # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
