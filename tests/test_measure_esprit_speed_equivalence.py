@@ -9,6 +9,8 @@ benchmarks/esprit_profile.py for the speed, measured side by side).
   the textbook steps (sorted MDL, ``numpy.linalg.eigvals``);
 - a whole stage (``measure`` over a pour with a static model, H0 / H1 / warm starts) against the same stage
   running the literal fit and the literal ESPRIT.
+- the sticky hypothesis (fewer fits) against the truth of a scene whose static echo vanishes and returns,
+  and against the stage that fits both hypotheses.
 """
 
 from __future__ import annotations
@@ -209,3 +211,58 @@ def test_stage_equals_the_stage_with_the_literal_fit(monkeypatch: pytest.MonkeyP
         np.testing.assert_allclose([c.range_m for c in a], [c.range_m for c in b], rtol=0, atol=1e-7)
         np.testing.assert_allclose([abs(c.amplitude) for c in a], [abs(c.amplitude) for c in b], rtol=1e-6)
     assert {"echo", "clutter"} <= labels  # both kinds occur: the comparison covers both
+
+
+def _vanish_frames(rng: np.random.Generator) -> tuple[list[Spectrum], list[Spectrum], list[float], np.ndarray]:
+    """Pre-pour frames (surface 0.30 m, a table echo at 0.36 m), then 60 frames of a slow rise 0.30 -> 0.28 m:
+    the table echo as learned (frames 0-19), gone (20-39: covered, H1's case), back (40-59: static again).
+    Returns (pre, frames, priors, table present bool [60])."""
+    sigma = 0.03 * math.sqrt(CFG.num_samples)
+    table = (0.362, 1.5, 0.1)
+    pre = [_spectrum(_signal([(0.30, 1.0, 0.02), table], sigma, rng), i) for i in range(10)]
+    present = np.ones(60, dtype=bool)
+    present[20:40] = False
+    frames, priors = [], []
+    for k in range(60):
+        r_s = 0.30 - 0.02 * k / 59
+        frames.append(_spectrum(_signal([(r_s, 1.0, 0.02)] + ([table] if present[k] else []), sigma, rng), 10 + k))
+        priors.append(r_s + 0.001)
+    return pre, frames, priors, present
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_sticky_hypothesis_switches_with_the_scene(seed: int) -> None:
+    """The sticky hypothesis (``sticky_ratio``) and the stage that tries both hypotheses whenever H0 looks
+    wrong, on a scene whose truth is known: the table echo is reported (as "clutter", at its learned range
+    and amplitude) exactly while it is there, and left out (H1: vanished) while it is gone, on every frame;
+    the surface to 1 mm of the truth; the sticky stage fitted H1 alone (no H0) on some frames of the gap
+    and so needed fewer fits."""
+    pre, frames, priors, present = _vanish_frames(np.random.default_rng(seed))
+    n_fits, h1_alone = {}, {}
+    for ratio in (0.0, 0.9):
+        stage = EspritStage(CFG, GRID, sticky_ratio=ratio, sticky_frames=3)
+        inner, calls = stage._fit, []
+
+        def counting_fit(yb, om, om_c, sin_c, mean_c, w_c, nv, inner=inner, calls=calls):  # noqa: ANN001, ANN202
+            calls.append(bool(np.any(w_c)))  # True: H0 (static amplitudes held by their prior)
+            return inner(yb, om, om_c, sin_c, mean_c, w_c, nv)
+
+        stage._fit = counting_fit  # type: ignore[method-assign]
+        stage.learn_static(pre, surface_range_m=0.30)
+        calls.clear()
+        h1_alone[ratio] = 0
+        for k, (spec, prior) in enumerate(zip(frames, priors, strict=True)):
+            n0 = len(calls)
+            cands = stage.measure(spec, prior)
+            h1_alone[ratio] += bool(calls[n0:]) and not any(calls[n0:])
+            at_table = [c for c in cands if abs(c.range_m - 0.362) < 0.005]
+            if present[k]:
+                assert [c.label for c in at_table] == ["clutter"], (ratio, k)
+                assert abs(at_table[0].amplitude) == pytest.approx(1.5, rel=0.1)
+            else:
+                assert at_table == [], (ratio, k, [(c.range_m, c.label) for c in cands])
+            err = min((abs(c.range_m - (prior - 0.001)) for c in cands if c.label == "echo"), default=1.0)
+            assert err < 1e-3, (ratio, k)
+        n_fits[ratio] = len(calls)
+    assert h1_alone[0.0] == 0 and h1_alone[0.9] > 0
+    assert n_fits[0.9] < n_fits[0.0]

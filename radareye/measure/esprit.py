@@ -62,6 +62,13 @@ static echo that changed (released, or its amplitude away from its prior by > ``
 reported as an ordinary "echo" candidate only within ``seed_bins`` of the prior (the surface crossing it);
 elsewhere it stays "clutter", so that a tracker cannot lock onto a fixed range.
 
+Sticky hypothesis (``sticky_ratio``): after a frame decided with both hypotheses fitted, the winner is fitted
+first on the next frame (H1 from the previous frame's free echoes, without ESPRIT or H0) and the other one is
+skipped when the winner's penalized cost has not grown beyond ``sticky_ratio`` times the previous frame's (and
+an echo is near the prior); at most ``sticky_frames`` frames in a row, then both are fitted again. A rejected
+sticky H1 stands in for the second H1 fit when ESPRIT on the raw frame starts where it did
+(``sticky_same_bins``).
+
 With a static model, consecutive frames start from the previous frame's free echoes instead of ESPRIT
 (``warm_frames``) while those still explain the frame (misfit within the learned noise, an echo near the
 prior; tried only after a frame that H0 explained, ``warm_needs_fit``); otherwise, and at least every
@@ -74,11 +81,13 @@ Hankel covariance and a [14, 14] Hermitian eigenproblem; per fit 2-3 Gauss-Newto
 [M, n_basis, P] system (the fixed clutter columns and their prior rows eliminated once per static model: a
 QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with tabulated model columns and one
 block-diagonal Cholesky solve per step. Python call overhead on these small arrays dominates (a step is ~20
-numpy / LAPACK calls, ~40 us on one core). On the simulator's pours nearly every frame fits both H0 and H1 (a
+numpy / LAPACK calls, ~40 us on one core). On the simulator's pours nearly every frame tries both H0 and H1 (a
 start pole near the static echo just behind the bottom, and a misfit above what the learned noise explains):
-~0.8 ms per frame for the stage, the fits about half of it and the two ESPRIT starts a quarter; a frame that
-H0 explains from a warm start costs one fit and no ESPRIT (``python -m benchmarks.esprit_profile CAPTURE``
-prints both, with the literal fit side by side).
+~1.9 ESPRIT starts and ~2.1 fits per frame without the sticky hypothesis, ~1.5 and ~2.0 with it, ~0.8 ms per
+frame for the stage, the fits about half of it and the ESPRIT starts a quarter (a start ~50 us in isolation,
+half of it the eigenproblem: LAPACK call overhead, a real [14, 14] form would not be cheaper); a frame that H0
+explains from a warm start costs one fit and no ESPRIT (``python -m benchmarks.esprit_profile CAPTURE`` prints
+both, with the literal fit side by side).
 """
 
 from __future__ import annotations
@@ -256,6 +265,15 @@ class EspritStage(MeasureStage):
         warm_needs_fit: a warm start is tried only after a frame whose final H0 explained it (misfit within
             the learned noise, an echo near the prior); after a frame that H0 did not explain, the previous
             echoes would not explain the next one either, and the frame starts from ESPRIT at once.
+        sticky_ratio: sticky hypothesis (0 turns it off): after a frame whose H0 / H1 decision was made with
+            both fitted, the winner is fitted first on the next frames and the other hypothesis is skipped while
+            the winner's penalized cost is at most ``sticky_ratio`` times the previous frame's (and an echo is
+            near the prior); otherwise both are fitted as without it. Stateful: ``reset``.
+        sticky_frames: at most this many consecutive frames are decided by the sticky hypothesis alone; then
+            both hypotheses are fitted again.
+        sticky_same_bins: when the sticky H1 was rejected and ESPRIT on the raw frame starts H1 from the same
+            number of poles, each within this many bins of the sticky start, the sticky H1 fit stands for it (the
+            same fit from nearly the same start) instead of a second one.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -281,6 +299,9 @@ class EspritStage(MeasureStage):
         exclude_bins: float = 0.5,
         warm_frames: int = 8,
         warm_needs_fit: bool = True,
+        sticky_ratio: float = 0.9,
+        sticky_frames: int = 3,
+        sticky_same_bins: float = 0.1,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -302,6 +323,9 @@ class EspritStage(MeasureStage):
         self.exclude_bins = float(exclude_bins)
         self.warm_frames = int(warm_frames)
         self.warm_needs_fit = bool(warm_needs_fit)
+        self.sticky_ratio = float(sticky_ratio)
+        self.sticky_frames = int(sticky_frames)
+        self.sticky_same_bins = float(sticky_same_bins)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -390,9 +414,10 @@ class EspritStage(MeasureStage):
         self._static_sin = np.zeros(0)
         self._static_dec = np.zeros((self.n_rx, 0, n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128)
-        self._prev_free = None
-        self._since_esprit = 0
-        self._prev_explained = True
+        self._prev_win: int | None = None
+        self._prev_cost = math.inf
+        self._sticky_run = 0
+        self._forget()
         self._fixed_cache: dict[tuple[bytes, bytes, bytes], tuple] = {}
         self._fixed_same: tuple | None = None
 
@@ -795,6 +820,92 @@ class EspritStage(MeasureStage):
         out.sort(key=lambda c: -abs(c.amplitude))
         return out
 
+    def _off_static(self, omega: np.ndarray) -> np.ndarray:
+        """bool [P]: poles farther than ``merge_bins`` from every static echo (those on one are that echo)."""
+        if omega.shape[0] == 0 or self._static_omega.shape[0] == 0:
+            return np.ones(omega.shape[0], dtype=bool)
+        d = np.abs(omega[:, None] - self._static_omega[None, :]).min(axis=1)
+        return d >= self.merge_bins * self.bin_omega
+
+    def _lost(self, om_free: np.ndarray, prior_range_m: float | None, keep_c: np.ndarray | None = None) -> bool:
+        """No free echo within ``seed_bins`` of the prior (nor, given ``keep_c``, a kept static echo)."""
+        if prior_range_m is None:
+            return False
+        w_p = self.beta * float(prior_range_m)
+        tol = self.seed_bins * self.bin_omega
+        if om_free.shape[0] and not np.abs(om_free - w_p).min() > tol:  # (a NaN prior: not lost, as H0 had it)
+            return False
+        om_k = self._static_omega if keep_c is None else self._static_omega[keep_c]
+        return keep_c is None or om_k.shape[0] == 0 or np.abs(om_k - w_p).min() > tol
+
+    def _forget(self) -> None:
+        """Clear the state carried from frame to frame (warm starts, the sticky hypothesis)."""
+        self._prev_free = None
+        self._since_esprit = 0
+        self._prev_explained = True
+        self._win(None, math.inf, sticky=False)
+
+    def _win(self, hypothesis: int | None, cost: float, sticky: bool) -> None:
+        """Record the frame's decision for the sticky hypothesis: which won (None: H1 not tried), its cost."""
+        self._prev_win = hypothesis
+        self._prev_cost = cost
+        self._sticky_run = self._sticky_run + 1 if sticky else 0
+
+    def _fit_h0(
+        self, y: np.ndarray, yb: np.ndarray, prior_range_m: float | None, chi2_max: float
+    ) -> tuple[tuple, float, float, bool, np.ndarray]:
+        """H0: every static echo as learned (amplitudes held by the prior), the free poles from a warm start
+        or ESPRIT on the frame minus the mean clutter. Returns (fit, penalized cost, misfit, lost, start
+        poles); updates the warm-start state."""
+        st = self.static
+        om_c, sin_c, w_prior = self._static_omega, self._static_sin, self._static_w
+        warm = self.warm_frames > 0 and self._prev_free is not None and self._since_esprit < self.warm_frames
+        warm = warm and (self._prev_explained or not self.warm_needs_fit)
+        while True:
+            if warm:  # the previous frame's free echoes as the start
+                omega0 = self._seed(self._prev_free, prior_range_m)
+            else:  # ESPRIT on the frame minus the mean clutter (a start only: the fit sees the data)
+                y0 = y - self._static_dec_mean
+                omega0 = self._seed(self._initial_poles(y0, self.max_order), prior_range_m)
+            fit = self._prune(
+                self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None),
+                yb,
+                om_c,
+                sin_c,
+                st.amplitudes,
+                w_prior,
+            )
+            misfit = self._last_cost / st.noise_var
+            lost = self._lost(fit[0], prior_range_m)
+            if warm and (lost or misfit > chi2_max):
+                warm = False  # the previous echoes no longer explain the frame: start from ESPRIT
+                continue
+            break
+        self._since_esprit = self._since_esprit + 1 if warm else 0
+        self._prev_explained = not lost and misfit <= chi2_max
+        cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
+        return fit, cost, misfit, lost, omega0
+
+    def _fit_h1(self, yb: np.ndarray, om1: np.ndarray, prior_range_m: float | None) -> tuple[tuple, np.ndarray, float]:
+        """H1: the free poles ``om1`` (none on a static echo) and every static amplitude released; a static
+        echo whose integrated SNR is below ``drop_snr`` leaves the model. Returns (fit, kept static echoes
+        bool [Q], penalized cost)."""
+        st = self.static
+        om_c, sin_c = self._static_omega, self._static_sin
+        gap = self.merge_bins * self.bin_omega
+        if prior_range_m is None or np.abs(om_c - self.beta * float(prior_range_m)).min() >= gap:
+            om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
+        w1 = self._static_w_free  # zeros: every static amplitude released
+        fit1 = self._prune(self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1)
+        snr_c = self.n_k * (np.abs(fit1[3]) ** 2).sum(axis=1) / st.noise_var
+        keep1 = snr_c >= self.drop_snr
+        if not keep1.all():
+            fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
+        cost1 = self._last_cost / st.noise_var + 2.0 * (
+            fit1[0].shape[0] * (1 + 2 * self.n_rx) + int(keep1.sum()) * 2 * self.n_rx
+        )
+        return fit1, keep1, cost1
+
     # ---- the interface --------------------------------------------------------------------------------
     def reset(self) -> None:
         self.static = None
@@ -804,9 +915,7 @@ class EspritStage(MeasureStage):
         self._static_cols = np.zeros((self.n_rx, self.n_basis, 0), dtype=np.complex128)
         self._fixed_cache.clear()
         self._fixed_same = None
-        self._prev_free: np.ndarray | None = None
-        self._since_esprit = 0
-        self._prev_explained = True
+        self._forget()
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -879,9 +988,7 @@ class EspritStage(MeasureStage):
         self._static_sig = np.sqrt(amp_std**2 + (self.clutter_drift * np.abs(amps).mean(axis=1)) ** 2)
         self._static_w = math.sqrt(noise_var) / np.maximum(self._static_sig, 1e-30)
         self._static_w_free = np.zeros(om.shape[0])
-        self._prev_free = None
-        self._since_esprit = 0
-        self._prev_explained = True
+        self._forget()
         return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
@@ -906,69 +1013,54 @@ class EspritStage(MeasureStage):
 
         om_c = self._static_omega
         gap = self.merge_bins * self.bin_omega
-        sig_prior, w_prior = self._static_sig, self._static_w
+        sig_prior = self._static_sig
         n_q = om_c.shape[0]
-        # H0: every static echo as learned (amplitudes held by the prior), all free poles
-        keep_c = np.ones(n_q, dtype=bool)
-        released = np.zeros(n_q, dtype=bool)
-        sin_c = self._static_sin
         dof = yb.size
         chi2_max = dof + 4.0 * math.sqrt(2.0 * dof)  # what white noise of the learned power can explain
-        warm = self.warm_frames > 0 and self._prev_free is not None and self._since_esprit < self.warm_frames
-        warm = warm and (self._prev_explained or not self.warm_needs_fit)
-        while True:
-            if warm:  # the previous frame's free echoes as the start
-                omega0 = self._seed(self._prev_free, prior_range_m)
-            else:  # ESPRIT on the frame minus the mean clutter (a start only: the fit sees the data)
-                y0 = y - self._static_dec_mean
-                omega0 = self._seed(self._initial_poles(y0, self.max_order), prior_range_m)
-            fit = self._prune(
-                self._fit(yb, omega0, om_c, sin_c, st.amplitudes, w_prior, None),
-                yb,
-                om_c,
-                sin_c,
-                st.amplitudes,
-                w_prior,
+        sticky = self.sticky_ratio > 0.0 and self._prev_win is not None and self._sticky_run < self.sticky_frames
+        fit = None
+        h1_tried = None
+        if sticky and self._prev_win == 1:
+            # H1 won the previous frame: H1 alone from the previous frame's free echoes, kept when its cost
+            # has not grown by more than sticky_ratio and an echo (free or a static one) is near the prior
+            start_w = self._prev_free[self._off_static(self._prev_free)]
+            h1 = self._fit_h1(yb, start_w, prior_range_m)
+            if h1[2] <= self.sticky_ratio * self._prev_cost and not self._lost(h1[0][0], prior_range_m, h1[1]):
+                fit, keep_c, released = h1[0], h1[1], np.ones(n_q, dtype=bool)
+                self._win(1, h1[2], sticky=True)
+                self._since_esprit, self._prev_explained = 0, False  # H0 not tried: the next H0 starts from ESPRIT
+            else:
+                h1_tried = (start_w, h1)
+        if fit is None:
+            fit, cost, misfit, lost, omega0 = self._fit_h0(y, yb, prior_range_m, chi2_max)
+            keep_c = np.ones(n_q, dtype=bool)
+            released = np.zeros(n_q, dtype=bool)
+            # H1: the static scene changed (the bottom covered by the liquid, the rim wetted, something moved):
+            # the free poles come from ESPRIT on the raw frame, those on a static echo are that echo, every
+            # static echo's amplitude is released and an echo that has vanished leaves the model. Tried when
+            # H0 looks wrong: a free pole sits on a static echo, the misfit is too large for noise, or no free
+            # echo is near the prior. The data decide: penalized misfit + 2 per real parameter (AIC).
+            near = (
+                np.abs(omega0[:, None] - om_c[None, :]).min(axis=1) < gap
+                if omega0.shape[0]
+                else np.zeros(0, dtype=bool)
             )
-            misfit = self._last_cost / st.noise_var
-            om_free0 = fit[0]
-            lost = prior_range_m is not None and (
-                om_free0.shape[0] == 0
-                or np.abs(om_free0 - self.beta * float(prior_range_m)).min() > self.seed_bins * self.bin_omega
-            )
-            if warm and (lost or misfit > chi2_max):
-                warm = False  # the previous echoes no longer explain the frame: start from ESPRIT
-                continue
-            break
-        self._since_esprit = self._since_esprit + 1 if warm else 0
-        self._prev_explained = not lost and misfit <= chi2_max
-        cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
-        # H1: the static scene changed (the bottom covered by the liquid, the rim wetted, something moved):
-        # the free poles come from ESPRIT on the raw frame, those on a static echo are that echo, every
-        # static echo's amplitude is released and an echo that has vanished leaves the model. Tried when H0
-        # looks wrong: a free pole sits on a static echo, the misfit is too large for noise, or no free echo
-        # is near the prior. The data decide: penalized misfit + 2 per real parameter (AIC).
-        near = np.abs(omega0[:, None] - om_c[None, :]).min(axis=1) < gap if omega0.shape[0] else np.zeros(0, dtype=bool)
-        if near.any() or lost or misfit > chi2_max:
-            raw = self._initial_poles(y, self.max_order)
-            on_c = np.abs(raw[:, None] - om_c[None, :]).min(axis=1) < gap if raw.shape[0] else np.zeros(0, bool)
-            om1 = raw[~on_c]
-            if prior_range_m is None or np.abs(om_c - self.beta * float(prior_range_m)).min() >= gap:
-                om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
-            rel1 = np.ones(n_q, dtype=bool)
-            w1 = self._static_w_free  # zeros: every static amplitude released
-            fit1 = self._prune(
-                self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1
-            )
-            snr_c = self.n_k * (np.abs(fit1[3]) ** 2).sum(axis=1) / st.noise_var
-            keep1 = snr_c >= self.drop_snr
-            if not keep1.all():
-                fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
-            cost1 = self._last_cost / st.noise_var + 2.0 * (
-                fit1[0].shape[0] * (1 + 2 * self.n_rx) + int(keep1.sum()) * 2 * self.n_rx
-            )
-            if cost1 < cost:
-                fit, keep_c, released = fit1, keep1, rel1
+            kept = sticky and self._prev_win == 0 and not lost and cost <= self.sticky_ratio * self._prev_cost
+            if kept:  # H0 won the previous frame and explains this one about as well: H1 not tried
+                self._win(0, cost, sticky=True)
+            elif near.any() or lost or misfit > chi2_max:
+                raw = self._initial_poles(y, self.max_order)
+                start1 = raw[self._off_static(raw)]
+                same = h1_tried is not None and h1_tried[0].shape == start1.shape
+                if same and np.all(np.abs(h1_tried[0] - start1) < self.sticky_same_bins * self.bin_omega):
+                    fit1, keep1, cost1 = h1_tried[1]  # ESPRIT starts where the sticky H1 did: the same fit
+                else:
+                    fit1, keep1, cost1 = self._fit_h1(yb, start1, prior_range_m)
+                if cost1 < cost:
+                    fit, keep_c, released = fit1, keep1, np.ones(n_q, dtype=bool)
+                self._win(1 if cost1 < cost else 0, min(cost, cost1), sticky=False)
+            else:
+                self._win(None, cost, sticky=False)
         om_k, sin_k, mean_k = om_c[keep_c], self._static_sin[keep_c], st.amplitudes[keep_c]
         om, sp, amps, amps_c, nv, om_std = fit
         self._prev_free = om.copy()
