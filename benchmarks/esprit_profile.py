@@ -11,7 +11,8 @@ whole pipeline (raw ADC frame -> level, ``Pipeline(cfg, geometry, tracker="physi
   solved every Gauss-Newton step) in place of ``_fit`` and ``warm_needs_fit=False`` (a warm start tried
   after every frame).
 
-Printed: the stage's ``measure`` and the whole pipeline's latency per frame (median, p99 [ms]) of each, their
+Printed: the stage's ``measure`` and the whole pipeline's latency per frame (median, p99 [ms]) of each, the
+ESPRIT starts and fits per frame (the stage's work: H0 and H1, warm starts and the sticky hypothesis), their
 ratio, how many frames' levels differ by more than 1e-3 cm, and the two fits replayed on the same recorded
 calls (us per fit, min of 3 rounds). ``--profile`` adds a cProfile listing of ``measure`` (fast). One core:
 BLAS threads are limited to 1 before numpy loads; the machine's load average is printed (shared machines
@@ -83,13 +84,29 @@ def _run(cfg: Any, frames: list, geo: Any, literal: bool, record: list | None = 
         return out
 
     stage.measure = timed_measure
+    counts = {"esprit": 0, "fit": 0}
+    for name, key in (("_initial_poles", "esprit"), ("_fit", "fit")):
+        inner_fn = getattr(stage, name)
+
+        def counted(*a: Any, _inner: Any = inner_fn, _key: str = key, **k: Any) -> Any:
+            counts[_key] += 1
+            return _inner(*a, **k)
+
+        setattr(stage, name, counted)
     levels, t_pipe = [], []
     for f in frames:
         t0 = time.perf_counter()
         est = pipe.process(f)
         t_pipe.append(time.perf_counter() - t0)
         levels.append(est.level_cm)
-    return {"levels": np.array(levels), "stage": np.array(t_stage), "pipe": np.array(t_pipe), "obj": stage}
+    n = max(len(frames), 1)
+    return {
+        "levels": np.array(levels),
+        "stage": np.array(t_stage),
+        "pipe": np.array(t_pipe),
+        "obj": stage,
+        "per_frame": {k: v / n for k, v in counts.items()},
+    }
 
 
 def _ms(t: np.ndarray) -> str:
@@ -143,8 +160,12 @@ def main(argv: list[str] | None = None) -> int:
         dl = np.abs(fast[0]["levels"] - lit[0]["levels"])
         dl[np.isnan(fast[0]["levels"]) & np.isnan(lit[0]["levels"])] = 0.0
         print(f"{d} ({len(frames)} frames)")
-        for n in ("literal", "fast"):
-            print(f"  {n:<8} stage {_ms(cat[n]['stage'])} | pipeline {_ms(cat[n]['pipe'])}")
+        for n, runs in (("literal", lit), ("fast", fast)):
+            pf = runs[0]["per_frame"]
+            print(
+                f"  {n:<8} stage {_ms(cat[n]['stage'])} | pipeline {_ms(cat[n]['pipe'])} | per frame "
+                f"{pf['esprit']:.2f} ESPRIT starts, {pf['fit']:.2f} fits"
+            )
         ratio = np.median(cat["literal"]["stage"]) / np.median(cat["fast"]["stage"])
         print(
             f"  stage median ratio literal / fast {ratio:.2f}; levels differ > 1e-3 cm on {int(np.sum(~(dl <= 1e-3)))}"
