@@ -56,13 +56,17 @@ def _frames_and_geometry(d: Path, height_m: float, radius_m: float) -> tuple[Any
     return cfg, frames, geo
 
 
-def _run(cfg: Any, frames: list, geo: Any, literal: bool, record: list | None = None) -> dict[str, np.ndarray]:
-    """One pass of the pipeline over the frames: levels [cm], stage and pipeline seconds per frame."""
+def _run(
+    cfg: Any, frames: list, geo: Any, literal: bool, record: list | None = None, options: dict | None = None
+) -> dict[str, np.ndarray]:
+    """One pass of the pipeline over the frames: levels [cm], stage and pipeline seconds per frame; ``options``:
+    stage options of both configurations."""
     from radareye.pipeline import Pipeline
 
-    pipe = Pipeline(
-        cfg, geo, tracker="physics", measure="esprit", measure_options={"warm_needs_fit": False} if literal else None
-    )
+    opts = dict(options or {})
+    if literal:
+        opts["warm_needs_fit"] = False
+    pipe = Pipeline(cfg, geo, tracker="physics", measure="esprit", measure_options=opts or None)
     stage = pipe.tracker.stage
     if literal:
         stage._fit = stage._fit_reference
@@ -145,7 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--radar-height", type=float, default=0.30)
     ap.add_argument("--container-radius", type=float, default=0.04)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument(
+        "--option", action="append", default=[], metavar="NAME=JSON", help="stage option (both configurations)"
+    )
     args = ap.parse_args(argv)
+    options = {k: json.loads(v) for k, v in (o.split("=", 1) for o in args.option)}
+    if options:
+        print(f"stage options {options}")
     print(f"load average {os.getloadavg()[0]:.2f}; times per frame [ms], one BLAS thread")
     for d in args.captures:
         cfg, frames, geo = _frames_and_geometry(d, args.radar_height, args.container_radius)
@@ -153,8 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         lit: list[dict] = []
         calls: list = []
         for k in range(args.rounds):
-            lit.append(_run(cfg, frames, geo, True))
-            fast.append(_run(cfg, frames, geo, False, calls if k == 0 else None))
+            lit.append(_run(cfg, frames, geo, True, options=options))
+            fast.append(_run(cfg, frames, geo, False, calls if k == 0 else None, options=options))
         cat = {n: {key: np.concatenate([r[key] for r in runs]) for key in ("stage", "pipe")} for n, runs in
                (("fast", fast), ("literal", lit))}  # fmt: skip
         dl = np.abs(fast[0]["levels"] - lit[0]["levels"])

@@ -243,3 +243,45 @@ def test_bad_input_is_reported() -> None:
         make_stage("esprit", CFG, range_window_m=(0.5, 20.0))
     with pytest.raises(MeasureError, match="needs a grid"):
         make_stage("esprit", CFG)
+
+
+@pytest.mark.parametrize("mode", ["first", "replace"])
+def test_targeted_h1_releases_only_the_vanished_echo(mode: str) -> None:
+    """H1t (``h1_targeted``): the table's static echo vanishes (shadowed) while the rim and the bottom stay.
+    Only the table is released (and dropped: no echo is reported at its range), the rim and the bottom stay
+    "clutter" at their learned amplitudes, and the surface is measured within 1 mm."""
+    rng = np.random.default_rng(21)
+    stage = make_stage("esprit", CFG, range_window_m=WINDOW, h1_targeted=mode)
+    sigma = sigma_for(30.0)
+    r_rim, r_bot, r_tab, r_s = 0.24, 0.36, 0.40, 0.30
+    a_rim, a_bot, a_tab = 0.7 * np.exp(0.4j), 0.6 * np.exp(-1.1j), 0.9 * np.exp(2.0j)
+    static = [(r_rim, a_rim, 0.1), (r_bot, a_bot, 0.0), (r_tab, a_tab, -0.05)]
+    model = stage.learn_static([synth(static + [(r_s, 1.0, 0.0)], sigma, rng) for _ in range(16)], r_s)
+    assert model.size == 3
+    i_tab = int(np.argmin(np.abs(model.ranges_m - r_tab)))
+    releases: list[np.ndarray | None] = []
+    fit_h1 = stage._fit_h1
+
+    def spy(*a: object) -> object:
+        releases.append(None if len(a) < 4 or a[3] is None else np.asarray(a[3]).copy())
+        return fit_h1(*a)
+
+    stage._fit_h1 = spy
+    errs = []
+    for _ in range(12):
+        s = synth(static[:2] + [(r_s, 1.0 * np.exp(2j * np.pi * rng.uniform()), 0.0)], sigma, rng)
+        cands = stage.measure(s, r_s + 0.002)
+        errs.append(abs(surface_candidate(cands, r_s + 0.002).range_m - r_s))
+        assert not [c for c in cands if abs(c.range_m - r_tab) < 0.25 * BIN_M and abs(c.amplitude) > 0.2]
+        for r, a in ((r_rim, a_rim), (r_bot, a_bot)):
+            near = [c for c in cands if abs(c.range_m - r) < 0.1 * BIN_M]
+            assert len(near) == 1 and near[0].label == "clutter"
+            assert abs(abs(near[0].amplitude) - abs(a)) < 0.05 * abs(a)
+    assert np.median(errs) < 1.0e-3
+    targeted = [r for r in releases if r is not None]
+    assert targeted, "H1t was never fitted"
+    expected = np.zeros(3, dtype=bool)
+    expected[i_tab] = True
+    assert all(np.array_equal(r, expected) for r in targeted)
+    if mode == "replace":
+        assert all(r is not None for r in releases)  # the full H1 is never fitted

@@ -62,6 +62,16 @@ static echo that changed (released, or its amplitude away from its prior by > ``
 reported as an ordinary "echo" candidate only within ``seed_bins`` of the prior (the surface crossing it);
 elsewhere it stays "clutter", so that a tracker cannot lock onto a fixed range.
 
+Targeted H1 (``h1_targeted``, off by default): H1 releases every static amplitude (2 M real parameters each),
+while H0 can explain a vanished or changed static echo with one extra free pole on it (1 + 2 M), so H0 wins the
+AIC comparison on most frames that try H1. H1t releases (and may drop) only the static echoes that a free pole
+of H0 sits on or whose amplitude left the prior by > ``release_sigma``, holds the others by their prior, starts
+from H0's fitted free poles less those on a released echo (no ESPRIT) and is charged only for the released
+echoes; "first" fits the full H1 when H1t does not beat H0, "replace" only when H1t releases nothing. On the
+simulator's pour (sim/pour2000) "replace" cuts the ESPRIT starts from 1.45 to 0.65 per frame but raises the
+fits from 1.98 to 2.11, the stage latency barely changes, and a capture that starts mid-pour loses accuracy
+in its static phase (a static echo 1 cm from the settled surface released, reported at its fixed range).
+
 Sticky hypothesis (``sticky_ratio``): after a frame decided with both hypotheses fitted, the winner is fitted
 first on the next frame (H1 from the previous frame's free echoes, without ESPRIT or H0) and the other one is
 skipped when the winner's penalized cost has not grown beyond ``sticky_ratio`` times the previous frame's (and
@@ -274,6 +284,12 @@ class EspritStage(MeasureStage):
         sticky_same_bins: when the sticky H1 was rejected and ESPRIT on the raw frame starts H1 from the same
             number of poles, each within this many bins of the sticky start, the sticky H1 fit stands for it (the
             same fit from nearly the same start) instead of a second one.
+        h1_targeted: the targeted H1 ("H1t"): only the static echoes that a free pole of H0 sits on (its start
+            or its fit, within ``merge_bins``) or whose amplitude left the prior by > ``release_sigma`` are
+            released (and may be dropped), the others stay held by their prior; the free poles are H0's fitted
+            ones less those on a released echo (no ESPRIT); AIC charges only the released echoes. "off": full H1
+            only; "first": H1t first, the full H1 (ESPRIT on the raw frame) only when H1t does not beat H0 or
+            releases nothing; "replace": the full H1 only when H1t releases nothing.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -302,6 +318,7 @@ class EspritStage(MeasureStage):
         sticky_ratio: float = 0.9,
         sticky_frames: int = 3,
         sticky_same_bins: float = 0.1,
+        h1_targeted: str = "off",
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -326,6 +343,9 @@ class EspritStage(MeasureStage):
         self.sticky_ratio = float(sticky_ratio)
         self.sticky_frames = int(sticky_frames)
         self.sticky_same_bins = float(sticky_same_bins)
+        if h1_targeted not in ("off", "first", "replace"):
+            raise MeasureError(f"EspritStage: h1_targeted must be 'off', 'first' or 'replace', got {h1_targeted!r}")
+        self.h1_targeted = str(h1_targeted)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -415,6 +435,7 @@ class EspritStage(MeasureStage):
         self._static_dec = np.zeros((self.n_rx, 0, n_dec), dtype=np.complex128)
         self._static_cols = np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128)
         self._prev_win: int | None = None
+        self._prev_release: np.ndarray | None = None  # the released static echoes of a winning H1 (None: all)
         self._prev_cost = math.inf
         self._sticky_run = 0
         self._forget()
@@ -820,11 +841,13 @@ class EspritStage(MeasureStage):
         out.sort(key=lambda c: -abs(c.amplitude))
         return out
 
-    def _off_static(self, omega: np.ndarray) -> np.ndarray:
-        """bool [P]: poles farther than ``merge_bins`` from every static echo (those on one are that echo)."""
-        if omega.shape[0] == 0 or self._static_omega.shape[0] == 0:
+    def _off_static(self, omega: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
+        """bool [P]: poles farther than ``merge_bins`` from every static echo (those on one are that echo);
+        given ``among`` (bool [Q]), from every static echo it selects."""
+        om_c = self._static_omega if among is None else self._static_omega[among]
+        if omega.shape[0] == 0 or om_c.shape[0] == 0:
             return np.ones(omega.shape[0], dtype=bool)
-        d = np.abs(omega[:, None] - self._static_omega[None, :]).min(axis=1)
+        d = np.abs(omega[:, None] - om_c[None, :]).min(axis=1)
         return d >= self.merge_bins * self.bin_omega
 
     def _lost(self, om_free: np.ndarray, prior_range_m: float | None, keep_c: np.ndarray | None = None) -> bool:
@@ -886,25 +909,45 @@ class EspritStage(MeasureStage):
         cost = misfit + 2.0 * fit[0].shape[0] * (1 + 2 * self.n_rx)
         return fit, cost, misfit, lost, omega0
 
-    def _fit_h1(self, yb: np.ndarray, om1: np.ndarray, prior_range_m: float | None) -> tuple[tuple, np.ndarray, float]:
-        """H1: the free poles ``om1`` (none on a static echo) and every static amplitude released; a static
-        echo whose integrated SNR is below ``drop_snr`` leaves the model. Returns (fit, kept static echoes
-        bool [Q], penalized cost)."""
+    def _fit_h1(
+        self, yb: np.ndarray, om1: np.ndarray, prior_range_m: float | None, release: np.ndarray | None = None
+    ) -> tuple[tuple, np.ndarray, float]:
+        """H1: the free poles ``om1`` (none on a released static echo) and the static amplitudes selected by
+        ``release`` (bool [Q]; None: every one; H1t otherwise) released, the others held by their prior; a
+        released static echo whose integrated SNR is below ``drop_snr`` leaves the model. Returns (fit, kept
+        static echoes bool [Q], penalized cost: misfit + prior penalty + 2 per real parameter, the released
+        amplitudes counted, the held ones not)."""
         st = self.static
         om_c, sin_c = self._static_omega, self._static_sin
         gap = self.merge_bins * self.bin_omega
         if prior_range_m is None or np.abs(om_c - self.beta * float(prior_range_m)).min() >= gap:
             om1 = self._seed(om1, prior_range_m)  # not on a static echo: that column is there already
-        w1 = self._static_w_free  # zeros: every static amplitude released
+        if release is None:
+            w1 = self._static_w_free  # zeros: every static amplitude released
+        else:
+            w1 = np.where(release, 0.0, self._static_w)
         fit1 = self._prune(self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1)
         snr_c = self.n_k * (np.abs(fit1[3]) ** 2).sum(axis=1) / st.noise_var
         keep1 = snr_c >= self.drop_snr
+        if release is not None:
+            keep1 |= ~release  # a held echo stays
         if not keep1.all():
             fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
-        cost1 = self._last_cost / st.noise_var + 2.0 * (
-            fit1[0].shape[0] * (1 + 2 * self.n_rx) + int(keep1.sum()) * 2 * self.n_rx
-        )
+        n_rel = int(keep1.sum()) if release is None else int((keep1 & release).sum())
+        cost1 = self._last_cost / st.noise_var + 2.0 * (fit1[0].shape[0] * (1 + 2 * self.n_rx) + n_rel * 2 * self.n_rx)
         return fit1, keep1, cost1
+
+    def _release_set(self, fit: tuple, omega0: np.ndarray) -> np.ndarray:
+        """bool [Q]: the static echoes H1t releases: those within ``merge_bins`` of a free pole of H0 (its
+        start ``omega0`` or its fit) and those whose H0 amplitude left the prior by > ``release_sigma``."""
+        om_c = self._static_omega
+        poles = np.concatenate([fit[0], omega0])
+        if poles.shape[0]:
+            rel = np.abs(poles[:, None] - om_c[None, :]).min(axis=0) < self.merge_bins * self.bin_omega
+        else:
+            rel = np.zeros(om_c.shape[0], dtype=bool)
+        dev = np.sqrt((np.abs(fit[3] - self.static.amplitudes) ** 2).mean(axis=1)) / np.maximum(self._static_sig, 1e-30)
+        return rel | (dev > self.release_sigma)
 
     # ---- the interface --------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -1023,13 +1066,15 @@ class EspritStage(MeasureStage):
         if sticky and self._prev_win == 1:
             # H1 won the previous frame: H1 alone from the previous frame's free echoes, kept when its cost
             # has not grown by more than sticky_ratio and an echo (free or a static one) is near the prior
-            start_w = self._prev_free[self._off_static(self._prev_free)]
-            h1 = self._fit_h1(yb, start_w, prior_range_m)
+            rel_w = self._prev_release  # the same echoes released as on the previous frame (None: all)
+            start_w = self._prev_free[self._off_static(self._prev_free, rel_w)]
+            h1 = self._fit_h1(yb, start_w, prior_range_m, rel_w)
             if h1[2] <= self.sticky_ratio * self._prev_cost and not self._lost(h1[0][0], prior_range_m, h1[1]):
-                fit, keep_c, released = h1[0], h1[1], np.ones(n_q, dtype=bool)
+                fit, keep_c = h1[0], h1[1]
+                released = np.ones(n_q, dtype=bool) if rel_w is None else rel_w
                 self._win(1, h1[2], sticky=True)
                 self._since_esprit, self._prev_explained = 0, False  # H0 not tried: the next H0 starts from ESPRIT
-            else:
+            elif rel_w is None:
                 h1_tried = (start_w, h1)
         if fit is None:
             fit, cost, misfit, lost, omega0 = self._fit_h0(y, yb, prior_range_m, chi2_max)
@@ -1049,16 +1094,32 @@ class EspritStage(MeasureStage):
             if kept:  # H0 won the previous frame and explains this one about as well: H1 not tried
                 self._win(0, cost, sticky=True)
             elif near.any() or lost or misfit > chi2_max:
-                raw = self._initial_poles(y, self.max_order)
-                start1 = raw[self._off_static(raw)]
-                same = h1_tried is not None and h1_tried[0].shape == start1.shape
-                if same and np.all(np.abs(h1_tried[0] - start1) < self.sticky_same_bins * self.bin_omega):
-                    fit1, keep1, cost1 = h1_tried[1]  # ESPRIT starts where the sticky H1 did: the same fit
-                else:
-                    fit1, keep1, cost1 = self._fit_h1(yb, start1, prior_range_m)
-                if cost1 < cost:
-                    fit, keep_c, released = fit1, keep1, np.ones(n_q, dtype=bool)
-                self._win(1 if cost1 < cost else 0, min(cost, cost1), sticky=False)
+                best, win = cost, 0
+                full = True
+                if self.h1_targeted != "off":
+                    # H1t: release only the static echoes H0 got wrong; its free poles are H0's, less those on a
+                    # released echo (that echo's column explains them)
+                    rel = self._release_set(fit, omega0)
+                    if rel.any():
+                        fit_t, keep_t, cost_t = self._fit_h1(
+                            yb, fit[0][self._off_static(fit[0], rel)], prior_range_m, rel
+                        )
+                        if cost_t < best:
+                            fit, keep_c, released, best, win = fit_t, keep_t, rel, cost_t, 1
+                            self._prev_release = rel
+                        full = self.h1_targeted == "first" and win == 0
+                if full:
+                    raw = self._initial_poles(y, self.max_order)
+                    start1 = raw[self._off_static(raw)]
+                    same = h1_tried is not None and h1_tried[0].shape == start1.shape
+                    if same and np.all(np.abs(h1_tried[0] - start1) < self.sticky_same_bins * self.bin_omega):
+                        fit1, keep1, cost1 = h1_tried[1]  # ESPRIT starts where the sticky H1 did: the same fit
+                    else:
+                        fit1, keep1, cost1 = self._fit_h1(yb, start1, prior_range_m)
+                    if cost1 < best:
+                        fit, keep_c, released, best, win = fit1, keep1, np.ones(n_q, dtype=bool), cost1, 1
+                        self._prev_release = None
+                self._win(win, best, sticky=False)
             else:
                 self._win(None, cost, sticky=False)
         om_k, sin_k, mean_k = om_c[keep_c], self._static_sin[keep_c], st.amplitudes[keep_c]
