@@ -13,7 +13,7 @@ integrated SNR rho = |A_wanted|^2 * M * K / sigma^2 over the chirp-combined fram
 - ``single``: one echo, rho 10 .. 40 dB, 3 x ``--trials`` frames per SNR, against the frequency-only
   Cramer-Rao bound (all stages see the same frames, so their medians share the luck of the draw).
 - ``two-echo by SNR``: the two-echo scenario again at ``--snr-sweep`` SNRs (half the trials).
-- ``pipeline``: raw ADC frame -> level through ``radareye.pipeline.Pipeline``, spectrum-only ``physics``
+- ``pipeline``: raw ADC frame -> level through ``radareye.pipeline.Pipeline``, spectrum-only ``physics+none``
   vs ``MeasuredTracker(esprit, physics)``, timed interleaved (:func:`run_pipeline_latency`).
 
 Reported per stage: median and p95 absolute range error [mm] by separation, by relative strength and by
@@ -255,7 +255,7 @@ def format_table(res: dict) -> str:
 
 def run_pipeline_latency(n_frames: int = 300, seed: int = 0) -> dict:
     """Raw ADC frame -> level, everything included, two pipelines timed interleaved on the same frames:
-    ``Pipeline`` with the spectrum-only ``physics`` tracker, and with ``MeasuredTracker(esprit, physics)``;
+    ``Pipeline`` with the spectrum-only ``physics+none`` tracker, and with ``MeasuredTracker(esprit, physics)``;
     a surface rising 0.8 mm per frame through a static echo of about equal strength (30 dB), started from
     the pre-pour level. Returns median / p99 per-frame times [ms] and the median range error [mm]."""
     from radareye.dsp.beamform import default_grid
@@ -280,7 +280,7 @@ def run_pipeline_latency(n_frames: int = 300, seed: int = 0) -> dict:
         truth.append(r_s)
     opts = {"max_flow_ml_per_s": 400.0}
     pipes = {
-        "physics": Pipeline(cfg, geo, tracker="physics", grid=grid, tracker_options=opts),
+        "physics+none": Pipeline(cfg, geo, tracker="physics", grid=grid, tracker_options=opts, measure="none"),
         "esprit+physics": Pipeline(
             cfg,
             geo,

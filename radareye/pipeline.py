@@ -93,7 +93,8 @@ class Pipeline:
             measure = None
         self.measure = measure
         if isinstance(clutter, str) and clutter == "auto":
-            clutter = "none" if measure else "adaptive"
+            staged = measure or getattr(tracker, "stage", None) is not None  # a MeasuredTracker given built
+            clutter = "none" if staged else "adaptive"
         if clutter is None or clutter == "none":
             self.clutter: ClutterFilter | None = None
         elif isinstance(clutter, str):

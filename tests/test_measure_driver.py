@@ -39,6 +39,14 @@ def test_default_physics_pipeline_has_the_esprit_stage() -> None:
     assert Pipeline(CFG, GEO, tracker="kalman").measure is None  # baselines stay on the spectrum
     assert Pipeline(CFG, GEO).clutter is None  # the stage models static clutter itself
     assert Pipeline(CFG, GEO, measure="none").clutter is not None
+    from radareye.dsp.beamform import default_grid
+    from radareye.measure import make_stage
+    from radareye.measure.driver import MeasuredTracker
+    from radareye.track.base import make_tracker
+
+    grid = default_grid(CFG, GEO)
+    built = MeasuredTracker(make_stage("esprit", CFG, grid, GEO), make_tracker("physics", grid, GEO))
+    assert Pipeline(CFG, GEO, tracker=built, grid=grid).clutter is None  # a stage given built: no filter either
 
 
 def test_empty_container_start_is_the_bottom_not_the_stronger_rim_or_the_table() -> None:
