@@ -338,6 +338,34 @@ def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
         assert s_pour["max"] < 2.0
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("cfg_name", ["i-first-2tx-16loops", "ods-range-3tx-128"])
+def test_physics_pour_on_variant_with_6db_interferer(cfg_name: str, tmp_path: Path) -> None:
+    """+6 dB interferer at 14 deg on two other waveforms. 2 TX / 16 loops: a noise-level static echo learned
+    7 mm from where the surface settles took the settled surface's energy once H1 released every static
+    amplitude (static after the pour 0.66 cm; held within its magnitude now: 0.27 cm).
+    ODS, 128 samples at 50 ms: ten "pre-pour" frames reached 0.2 s into the pour (pouring median 1.08 cm; with
+    the pre-pour period capped at 0.18 s: 0.10 cm)."""
+    text = _variant_cfg(cfg_name)
+    period_s = synth.parse_waveform(text).period_s
+    level, pouring = synth.static_then_fill(
+        int(round(0.3 / period_s)), int(round(3.5 / period_s)), int(round(2.0 / period_s)), 0.0, 7.0
+    )
+    scene = synth.Scene(interferer_db=6.0, interferer_angle_rad=math.radians(14.0))
+    synth.write_capture(tmp_path, text, level, pouring, scene, seed=7)
+    r = synth.run_cli(
+        "track", "--source", "replay", "--adc", str(tmp_path / "capture.bin"), "--cfg", str(tmp_path / "capture.cfg"),
+        "--radar-height", f"{scene.radar_height_m}", "--container-radius", f"{scene.container_radius_m}",
+        "--output", str(tmp_path / "levels.csv"), "-q",
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    _, _, _, est = synth.parse_levels_csv((tmp_path / "levels.csv").read_text())
+    s_pour = _stats(est, level, pouring == 1)
+    s_static = _stats(est, level, synth.settled_static(pouring))
+    print(f"6 dB @14 deg on {cfg_name}: pouring {_fmt(s_pour)}; static {_fmt(s_static)}")
+    assert s_pour["median"] < 0.3 and s_static["median"] < 0.4
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Every registered tracker: the table (printed) and the CSV contract
 # ---------------------------------------------------------------------------------------------------------

@@ -191,15 +191,15 @@ def test_stage_equals_the_stage_with_the_literal_fit(monkeypatch: pytest.MonkeyP
     pre, frames, priors = _pour_frames(np.random.default_rng(7))
     fast_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
     released = []
-    inner = fast_stage._fit
+    inner = fast_stage._fit_h1
 
-    def counting_fit(yb, om, om_c, sin_c, mean_c, w_c, nv):  # noqa: ANN001, ANN202
-        released.append(om_c.size > 0 and not np.any(w_c))
-        return inner(yb, om, om_c, sin_c, mean_c, w_c, nv)
+    def counting_h1(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        released.append(True)
+        return inner(*args, **kwargs)
 
-    fast_stage._fit = counting_fit  # type: ignore[method-assign]
+    fast_stage._fit_h1 = counting_h1  # type: ignore[method-assign]
     fast = _run(fast_stage, pre, frames, priors)
-    assert any(released)  # H1 (every static amplitude released) was fitted
+    assert any(released)  # H1 (the static amplitudes released) was fitted
     slow_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
     slow_stage._fit = slow_stage._fit_reference  # type: ignore[method-assign]
     monkeypatch.setattr(esprit_mod, "esprit_poles", lambda y, order, max_order: _esprit_poles_literal(y, max_order))
@@ -241,13 +241,19 @@ def test_sticky_hypothesis_switches_with_the_scene(seed: int) -> None:
     n_fits, h1_alone = {}, {}
     for ratio in (0.0, 0.9):
         stage = EspritStage(CFG, GRID, sticky_ratio=ratio, sticky_frames=3)
-        inner, calls = stage._fit, []
+        calls: list[bool] = []  # True: H0 (static amplitudes held by their learned prior), False: H1
+        inner0, inner1 = stage._fit_h0, stage._fit_h1
 
-        def counting_fit(yb, om, om_c, sin_c, mean_c, w_c, nv, inner=inner, calls=calls):  # noqa: ANN001, ANN202
-            calls.append(bool(np.any(w_c)))  # True: H0 (static amplitudes held by their prior)
-            return inner(yb, om, om_c, sin_c, mean_c, w_c, nv)
+        def counting_h0(*args, inner=inner0, calls=calls, **kwargs):  # noqa: ANN002, ANN003, ANN202
+            calls.append(True)
+            return inner(*args, **kwargs)
 
-        stage._fit = counting_fit  # type: ignore[method-assign]
+        def counting_h1(*args, inner=inner1, calls=calls, **kwargs):  # noqa: ANN002, ANN003, ANN202
+            calls.append(False)
+            return inner(*args, **kwargs)
+
+        stage._fit_h0 = counting_h0  # type: ignore[method-assign]
+        stage._fit_h1 = counting_h1  # type: ignore[method-assign]
         stage.learn_static(pre, surface_range_m=0.30)
         calls.clear()
         h1_alone[ratio] = 0

@@ -54,6 +54,8 @@ class MeasuredTracker:
         stage: a built measurement stage (:func:`radareye.measure.make_stage`).
         tracker: a built tracker on the spectra's grid (:func:`radareye.track.base.make_tracker`).
         pre_frames: frames of the pre-pour scene the static model is learned from (0: no static model).
+        pre_seconds: ... or fewer (at least 3) once they span this long [s] (0.18 s: 10 frames at 50 Hz, 6 at
+            30 Hz, 4 at 20 Hz).
         refine_window_m: how far a candidate may be from a spectrum tracker's estimate to refine it [m].
         rim_guard_m: with the container height known, candidates of the pre-pour frames within this distance
             of the rim's range sqrt((H - h)^2 + a^2) are not offered to the tracker: the rim is often the
@@ -82,6 +84,7 @@ class MeasuredTracker:
         stage: MeasureStage,
         tracker: Any,
         pre_frames: int = 10,
+        pre_seconds: float = 0.18,
         refine_window_m: float = 0.02,
         rim_guard_m: float = 0.01,
         beyond_bottom_m: float = 0.003,
@@ -98,6 +101,7 @@ class MeasuredTracker:
         self.grid = tracker.grid
         self.geometry = tracker.geometry
         self.pre_frames = int(pre_frames)
+        self.pre_seconds = float(pre_seconds)
         self.refine_window_m = float(refine_window_m)
         self.rim_guard_m = float(rim_guard_m)
         self.beyond_bottom_m = float(beyond_bottom_m)
@@ -189,6 +193,17 @@ class MeasuredTracker:
         ring = np.sqrt(r**2 + float(a) ** 2)  # [C]: the ring range of each candidate
         is_ring = (np.abs(r[:, None] - ring[None, :]) <= self.ring_tol_m).any(axis=1)
         return [c for c, drop in zip(cands, is_ring, strict=True) if not drop]
+
+    def _pre_done(self) -> bool:
+        """Whether the pre-pour period is over: ``pre_frames`` frames, or at least three spanning
+        ``pre_seconds`` (a slow frame rate must not stretch the "static" period into the pour)."""
+        n = len(self._pre)
+        if n >= self.pre_frames:
+            return True
+        if n < 3 or self.pre_seconds <= 0:
+            return False
+        span = float(self._pre[-1].time_s) - float(self._pre[0].time_s)
+        return math.isfinite(span) and span >= self.pre_seconds
 
     def _start_candidates(self, cands: list[Candidate], loudest: float = 0.0) -> list[Candidate]:
         """Pre-pour frames: the one candidate the surface's path starts from. Water is opaque, so everything
@@ -282,7 +297,7 @@ class MeasuredTracker:
                 m = max(near)
                 self._surface_mag = m if self._surface_mag == 0.0 else 0.9 * self._surface_mag + 0.1 * m
             self._coast_left = self.coast_frames
-        if not self._learned and len(self._pre) >= self.pre_frames:
+        if not self._learned and self._pre_done():
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
             if len(self._pre) >= 2:
                 self.stage.learn_static(self._pre, surface_range_m=surface)

@@ -284,6 +284,13 @@ class EspritStage(MeasureStage):
         sticky_same_bins: when the sticky H1 was rejected and ESPRIT on the raw frame starts H1 from the same
             number of poles, each within this many bins of the sticky start, the sticky H1 fit stands for it (the
             same fit from nearly the same start) instead of a second one.
+        h1_release_rel: in H1 each static echo's amplitude is held by a Gaussian prior of width this fraction of
+            its learned magnitude instead of being free (0: free; 1, the default, lets a vanished echo go to zero
+            at one sigma). Measured over 41 captures (simulator and independent synthesizer; issue #10 note):
+            static error after the pour, mean of the medians 0.054 -> 0.033 cm (a 2-TX capture 0.66 -> 0.27 cm:
+            a noise-level static echo 7 mm from the settled surface took its energy), pouring medians unchanged
+            (0.088 -> 0.087), median latency 0.90 -> 0.80 ms; a quarter (0.25) fixed the 2-TX capture fully but
+            left a ghost of a vanished echo (tests/test_measure_esprit.py).
         h1_targeted: the targeted H1 ("H1t"): only the static echoes that a free pole of H0 sits on (its start
             or its fit, within ``merge_bins``) or whose amplitude left the prior by > ``release_sigma`` are
             released (and may be dropped), the others stay held by their prior; the free poles are H0's fitted
@@ -319,6 +326,7 @@ class EspritStage(MeasureStage):
         sticky_frames: int = 3,
         sticky_same_bins: float = 0.1,
         h1_targeted: str = "off",
+        h1_release_rel: float = 1.0,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -346,6 +354,7 @@ class EspritStage(MeasureStage):
         if h1_targeted not in ("off", "first", "replace"):
             raise MeasureError(f"EspritStage: h1_targeted must be 'off', 'first' or 'replace', got {h1_targeted!r}")
         self.h1_targeted = str(h1_targeted)
+        self.h1_release_rel = float(h1_release_rel)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -1030,7 +1039,14 @@ class EspritStage(MeasureStage):
         # amplitude prior: width = the learned spread plus clutter_drift of the amplitude; weight = sigma / width
         self._static_sig = np.sqrt(amp_std**2 + (self.clutter_drift * np.abs(amps).mean(axis=1)) ** 2)
         self._static_w = math.sqrt(noise_var) / np.maximum(self._static_sig, 1e-30)
-        self._static_w_free = np.zeros(om.shape[0])
+        # H1's release: each static amplitude free within h1_release_rel of its learned magnitude (1 sigma), so
+        # that a vanished echo can go to zero but a noise-level one (a ghost of the rim pair's wideband array
+        # term, ~2 cm from the rim) cannot take the energy of a surface settling next to it; 0: fully free
+        rel = self.h1_release_rel
+        if rel > 0:
+            self._static_w_free = math.sqrt(noise_var) / np.maximum(rel * np.abs(amps).mean(axis=1), 1e-30)
+        else:
+            self._static_w_free = np.zeros(om.shape[0])
         self._forget()
         return self.static
 
