@@ -11,6 +11,7 @@ from radareye.config import default_config
 from radareye.dsp.types import MountGeometry
 from radareye.frame import RadarFrame
 from radareye.pipeline import Pipeline
+from tests.signals import add_noise, echo_sum
 
 C = 299_792_458.0
 CFG = default_config()
@@ -22,14 +23,7 @@ RIM_M = math.hypot(H_M - 0.10, 0.04)
 def raw_frame(echoes: list[tuple[float, complex, float]], sigma: float, rng: np.random.Generator, index: int):
     """A raw ADC frame [chirps, rx, samples]: sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) on every chirp,
     plus complex white noise of std ``sigma`` per sample (ADC counts)."""
-    f = np.asarray(CFG.freqs_hz)[None, :]
-    m = np.arange(CFG.num_rx)[:, None]
-    d = C / CFG.center_freq_hz / 2.0
-    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
-    for r_m, amp, ang in echoes:
-        x = x + amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
-    adc = np.repeat(x[None], CFG.chirps_per_frame, axis=0)
-    adc = adc + sigma / math.sqrt(2) * (rng.standard_normal(adc.shape) + 1j * rng.standard_normal(adc.shape))
+    adc = add_noise(np.repeat(echo_sum(CFG, echoes)[None], CFG.chirps_per_frame, axis=0), sigma, rng)
     return RadarFrame(index=index, time_s=index * CFG.frame_period_s, adc=adc.astype(np.complex64))
 
 

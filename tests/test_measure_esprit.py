@@ -15,6 +15,7 @@ from radareye.config import default_config
 from radareye.dsp.types import Spectrum
 from radareye.measure import MeasureError, make_stage, surface_candidate
 from radareye.measure.esprit import esprit_poles, mdl_order
+from tests.signals import add_noise, echo_sum
 
 C = 299_792_458.0
 CFG = default_config()
@@ -24,13 +25,7 @@ WINDOW = (0.20, 0.42)
 
 def synth(echoes: list[tuple[float, complex, float]], sigma: float, rng: np.random.Generator) -> Spectrum:
     """r[m, k] = sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) + complex white noise (sigma^2 per sample)."""
-    f = np.asarray(CFG.freqs_hz)[None, :]
-    m = np.arange(CFG.num_rx)[:, None]
-    d = C / CFG.center_freq_hz / 2.0
-    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
-    for r_m, amp, ang in echoes:
-        x += amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
-    x += sigma / math.sqrt(2) * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+    x = add_noise(echo_sum(CFG, echoes), sigma, rng)
     return Spectrum(power=np.zeros((1, 1), np.float32), grid=None, r=x.astype(np.complex64))
 
 

@@ -25,6 +25,7 @@ from radareye.dsp.beamform import Beamformer, make_grid
 from radareye.dsp.types import Spectrum
 from radareye.measure import esprit as esprit_mod
 from radareye.measure.esprit import EspritStage, _mdl_order_ascending, esprit_poles, mdl_order
+from tests.signals import add_noise, echo_sum
 
 C = 299_792_458.0
 CFG = default_config()
@@ -34,13 +35,7 @@ BF = Beamformer(CFG, GRID)
 
 def _signal(echoes: list[tuple[float, complex, float]], sigma: float, rng: np.random.Generator) -> np.ndarray:
     """r[m, k] = sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) + complex white noise of std ``sigma``."""
-    f = np.asarray(CFG.freqs_hz)[None, :]
-    m = np.arange(CFG.num_rx)[:, None]
-    d = C / CFG.center_freq_hz / 2.0
-    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
-    for r_m, amp, ang in echoes:
-        x += amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
-    return x + sigma / math.sqrt(2) * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
+    return add_noise(echo_sum(CFG, echoes), sigma, rng)
 
 
 def _spectrum(x: np.ndarray, index: int) -> Spectrum:

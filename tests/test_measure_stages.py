@@ -19,6 +19,7 @@ from radareye.measure import (
     surface_candidate,
     surface_range_m,
 )
+from tests.signals import add_noise, echo_sum
 
 C = 299_792_458.0
 CFG = default_config()
@@ -30,15 +31,8 @@ BF = Beamformer(CFG, GRID)
 def frame(echoes: list[tuple[float, complex, float]], snr_db: float, rng: np.random.Generator, index: int = 0):
     """Closed-form frame: r[m, k] = sum A exp(j 2 pi f_k (2 R - m d sin(phi)) / c) + white noise, the noise
     set for an integrated SNR of ``snr_db`` relative to a unit echo; spectrum from the dsp beamformer."""
-    f = np.asarray(CFG.freqs_hz)[None, :]
-    m = np.arange(CFG.num_rx)[:, None]
-    d = C / CFG.center_freq_hz / 2.0
-    x = np.zeros((CFG.num_rx, CFG.num_samples), dtype=complex)
-    for r_m, amp, ang in echoes:
-        x += amp * np.exp(2j * np.pi * f * (2 * r_m - m * d * np.sin(ang)) / C)
     sigma = math.sqrt(CFG.num_rx * CFG.num_samples / 10 ** (snr_db / 10))
-    x += sigma / math.sqrt(2) * (rng.standard_normal(x.shape) + 1j * rng.standard_normal(x.shape))
-    r = x.astype(np.complex64)
+    r = add_noise(echo_sum(CFG, echoes), sigma, rng).astype(np.complex64)
     return Spectrum(power=BF.power(r), grid=GRID, r=r, frame_index=index)
 
 
