@@ -285,13 +285,14 @@ class EspritStage(MeasureStage):
             number of poles, each within this many bins of the sticky start, the sticky H1 fit stands for it (the
             same fit from nearly the same start) instead of a second one.
         h1_release_rel: in H1 each static echo's amplitude is held by a Gaussian prior of width this fraction of
-            its learned magnitude instead of being free (0: free; 2, the default, lets a vanished echo go to zero
-            at half a sigma). Measured over 41 captures (simulator and independent synthesizer; issue #10 note):
-            static error after the pour, mean of the medians 0.054 -> 0.042 cm (a 2-TX capture 0.66 -> 0.44 cm:
-            a noise-level static echo 7 mm from the settled surface took its energy), pouring medians unchanged
-            (0.088 -> 0.089). Tighter holds did more there (1: 0.27 cm; 0.25: 0.03 cm) but 1 let one simulated
-            pour of the pour suite hold a static echo's wrong amplitude after the pour (max 1.37 -> 2.97 cm;
-            2: 1.66 cm) and 0.25 left a ghost of a vanished echo (tests/test_measure_esprit.py).
+            its learned magnitude instead of being free (0, the default: free). Measured over 41 captures
+            (simulator and independent synthesizer; issue #10 note): with 2, static error after the pour, mean
+            of the medians 0.054 -> 0.042 cm (a 2-TX capture 0.66 -> 0.44 cm: a noise-level static echo 7 mm
+            from the settled surface takes its energy when released), pouring medians unchanged (0.088 ->
+            0.089); with 1: 0.033 cm (2-TX 0.27 cm); with 0.25 the 2-TX capture 0.03 cm but a vanished echo
+            leaves a ghost (tests/test_measure_esprit.py). Off by default because on the simulated pours the
+            effect is erratic: the worst frame of tests/test_track_sim.py 1.51 cm with 0 and 1, 2.09 with 2;
+            of the pour suite (10 seeds) 1.37 cm with 0, 2.97 with 1, 1.66 with 2.
         h1_targeted: the targeted H1 ("H1t"): only the static echoes that a free pole of H0 sits on (its start
             or its fit, within ``merge_bins``) or whose amplitude left the prior by > ``release_sigma`` are
             released (and may be dropped), the others stay held by their prior; the free poles are H0's fitted
@@ -327,7 +328,7 @@ class EspritStage(MeasureStage):
         sticky_frames: int = 3,
         sticky_same_bins: float = 0.1,
         h1_targeted: str = "off",
-        h1_release_rel: float = 2.0,
+        h1_release_rel: float = 0.0,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
