@@ -69,12 +69,18 @@ class MeasuredTracker:
         fallback_m: after the pre-pour frames, when no candidate lies within this distance of the tracked range
             the spectrum's peak within it is added as one, if its magnitude is at least a quarter of the
             surface echo's recent magnitude [m].
-        weight_exponent: after the pre-pour frames the tracker sees each candidate with the weight
-            (|A| / max |A|) ** weight_exponent. 0 (default): every resolved echo counts the same and continuity,
-            the rate bound and monotone filling choose the surface; with the amplitude itself (1) a path
-            that followed a stronger interferer from the pour's start outscores the surface's and the best
-            path flips to it (independent synthesizer, +6 dB interferer at 0 deg crossing the surface:
-            pouring p95 6.4 cm with 1, 0.29 cm with 0; +12 dB: 7.4 -> 0.72 cm).
+        weight_knee: after the pre-pour frames the tracker sees each candidate with the weight
+            min(1, |A| / (weight_knee max |A|)): every resolved echo within that fraction (12 dB) of the
+            strongest counts the same and continuity, the rate bound and monotone filling choose the surface.
+            Weighted by the amplitude itself, a path that followed a stronger interferer from the pour's start
+            outscored the surface's and the best path flipped to it (independent synthesizer, +6 dB interferer
+            at 0 deg crossing the surface: pouring p95 6.4 cm by amplitude, 0.29 cm with equal weights; +12 dB:
+            7.4 -> 0.72 cm); equal weights for all (knee 0) let noise-level echoes count as much at low SNR.
+        static_weight: the weight factor of a candidate within ``static_match_m`` [m] of a learned static echo
+            (the stage reports a changed static echo near the tracked surface as an echo; a path must not
+            settle on a fixed range).
+        ring_tol_m: a candidate within this distance [m] of sqrt(R^2 + a^2) for a nearer candidate at R is the
+            finite mirror's edge ring and left out (0: kept); also the margin of the bottom's own ring.
         start_rel: pre-pour frames offer the tracker only the farthest candidate whose magnitude is at least
             this fraction of the strongest's (see :meth:`_start_candidates`); 0: all of them.
     """
