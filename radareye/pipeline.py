@@ -30,9 +30,9 @@ from radareye.frame import RadarFrame
 from radareye.track.base import Tracker, make_tracker
 
 #: The measurement stage a tracker gets by default (``Pipeline(measure="auto")``, ``radareye track``): the
-#: physics tracker follows the echoes the model-based stage resolves inside a range bin (issue #10: on the
-#: simulator's pours 0.15 vs 0.28 cm median and 0.9 vs 1.7 cm max while pouring; with a +6 dB interferer
-#: crossing the surface in the independent captures 0.06 vs 1.02 cm median). Baselines stay on the spectrum.
+#: physics tracker follows the echoes the model-based stage resolves inside a range bin (issue #10, pour suite
+#: of the simulator, 10 seeds: 0.166 vs 0.363 cm median and 1.37 vs 1.84 cm max; independent synthesizer, a
+#: +6 dB interferer crossing the surface at 14 deg: 0.08 vs 0.86 cm median). Baselines stay on the spectrum.
 DEFAULT_MEASURE: dict[str, str] = {"physics": "esprit"}
 
 
