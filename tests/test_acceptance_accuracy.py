@@ -298,7 +298,7 @@ def _variant_cfg(name: str) -> str:
 POUR_VARIANTS = {
     # pouring medians measured with the default esprit stage (in brackets: the spectrum path, --measure none)
     "aop-range-3tx-224": ("aop-range-3tx-224", synth.Scene(interferer_db=0.0), 0.3),  # 0.087 (0.44)
-    "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 1.0),  # 0.33 (1.55; 11 cm bin)
+    "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 1.0),  # 0.10 (1.55; 11 cm bin)
     "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 0.3),  # 0.085 (0.99; 5.9 cm bin)
     "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 0.3),  # 0.064 (0.40)
     "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 0.3),

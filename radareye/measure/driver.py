@@ -162,6 +162,7 @@ class MeasuredTracker:
             self._initial_range_m = float(r)
         self._prior_m: float | None = None if math.isnan(self._initial_range_m) else self._initial_range_m
         self._last_est: LevelEstimate | None = None
+        self._start_range_m = math.nan
         self._surface_mag = 0.0
         self._coast_left = 0
 
@@ -265,6 +266,8 @@ class MeasuredTracker:
                 # mount fixes) must not become the start of the surface's path
                 cands = [c for c in cands if abs(c.range_m - self._rim_range_m) > self.rim_guard_m]
             cands = self._start_candidates(cands, loudest)
+            if cands:
+                self._start_range_m = cands[0].range_m
         if self._learned and self._prior_m is not None and self._peaks_near is not None:
             prior = float(self._prior_m)
             if not any(abs(c.range_m - prior) <= self.fallback_m and c.label != "clutter" for c in cands):
@@ -305,6 +308,10 @@ class MeasuredTracker:
             self._coast_left = self.coast_frames
         if not self._learned and self._pre_done():
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
+            if not math.isfinite(self._initial_range_m) and math.isfinite(self._start_range_m):
+                # the start rule on the static fit of all pre-pour frames (the last frame's candidates), not
+                # the path's cell: the path may still sit where fewer frames pointed
+                surface = self._start_range_m
             if len(self._pre) >= 2:
                 self.stage.learn_static(self._pre, surface_range_m=surface)
             self._pre = []
