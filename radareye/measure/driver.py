@@ -221,9 +221,7 @@ class MeasuredTracker:
         a frame whose only remaining echoes are weak has no start: NaN rather than a made-up level). The
         strongest would be the rim of many empty containers (edge diffraction of the whole ring, in phase at
         one range)."""
-        if not cands:
-            return cands
-        if self.start_rel <= 0.0:
+        if not cands or self.start_rel <= 0.0:
             return cands
         floor = self.start_rel * max(loudest, max(abs(c.amplitude) for c in cands))
         if not any(abs(c.amplitude) >= floor for c in cands):
@@ -245,21 +243,18 @@ class MeasuredTracker:
     def update(self, spectrum: Spectrum) -> LevelEstimate:
         """One frame -> level estimate (NaN when none)."""
         cands: list[Candidate] | None = None
-        r_lo = float(np.min(self.grid.ranges_m))
-        loudest = 0.0  # the start's significance floor counts the rim and the table too (in the grid's window)
         if not self._learned:
             self._pre.append(spectrum)
             cands = self._pre_pour_candidates(spectrum)
-            if cands is not None:
-                loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
         if cands is None:
             cands = self.stage.measure(spectrum, self._prior_m)
+        loudest = 0.0  # the start's significance floor counts the rim and the table too (in the grid's window)
+        if not self._learned:
+            r_lo = float(np.min(self.grid.ranges_m))
+            loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
         # a surface is never beyond the container's bottom (level >= 0): echoes past it are the table, the
         # bottom's edge ring (at sqrt(H^2 + a^2), 2-3 mm beyond H) or the bottom seen through a low-loss liquid
-        r_max = self._r_max_m
-        if not self._learned and loudest == 0.0:
-            loudest = max((abs(c.amplitude) for c in cands if c.range_m >= r_lo), default=0.0)
-        cands = self._drop_edge_rings([c for c in cands if c.range_m <= r_max])
+        cands = self._drop_edge_rings([c for c in cands if c.range_m <= self._r_max_m])
         if not self._learned:
             if math.isfinite(self._rim_range_m):
                 # pre-pour frames have no clutter model yet: the rim (often the strongest echo, at a range the
