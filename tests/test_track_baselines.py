@@ -106,3 +106,27 @@ def test_wrong_grid_shape_is_rejected() -> None:
 def test_unknown_tracker_lists_the_known() -> None:
     with pytest.raises(KeyError, match="physics"):
         make_tracker("nosuch", GRID, GEO)
+
+
+def test_range_filter_with_reset_averages_jitter_without_lag_and_follows_a_jump_at_once() -> None:
+    """RangeFilter(reset_m): on a 2 cm/s ramp with 2 mm white jitter at 50 Hz the filtered range's error is less
+    than half the raw one's and unbiased (no lag on a steady ramp); a 3 cm jump re-initializes it on the jump's
+    measurement itself, where the chi-square gate of the default mode holds the prediction instead."""
+    from radareye.track.kalman import RangeFilter
+
+    rng = np.random.default_rng(11)
+    t = np.arange(400) * 0.02
+    truth = 0.25 - 0.02 * t
+    z = truth + rng.normal(0.0, 0.002, t.size)
+    f = RangeFilter(meas_std_m=0.002, accel_std_m_per_s2=0.12, reset_m=0.015)
+    out = np.array([f.update(float(zi), float(ti))[0] for zi, ti in zip(z, t, strict=True)])
+    err, raw = (out - truth)[50:], (z - truth)[50:]
+    assert np.sqrt(np.mean(err**2)) < 0.5 * np.sqrt(np.mean(raw**2))
+    assert abs(np.mean(err)) < 3e-4
+    jumped, passed = f.update(float(truth[-1] - 0.03), float(t[-1] + 0.02))
+    assert jumped == truth[-1] - 0.03 and not passed
+    g = RangeFilter(meas_std_m=0.002, accel_std_m_per_s2=0.12)
+    for zi, ti in zip(z, t, strict=True):
+        g.update(float(zi), float(ti))
+    held, passed = g.update(float(truth[-1] - 0.03), float(t[-1] + 0.02))
+    assert not passed and abs(held - (truth[-1] - 0.0004)) < 0.005

@@ -31,7 +31,12 @@ class RangeFilter:
     microseconds per update): used by :class:`radareye.track.physics.PhysicsTracker` (``level_filter``) to
     smooth the refined range of the cell its path selects.
 
-    Args: as :class:`KalmanTracker` (``meas_std_m``, ``accel_std_m_per_s2``, ``gate_chi2``, ``max_misses``).
+    Args: as :class:`KalmanTracker` (``meas_std_m``, ``accel_std_m_per_s2``, ``gate_chi2``, ``max_misses``), and
+        reset_m: None (default): gating as in :class:`KalmanTracker` (a rejected measurement is replaced by the
+            prediction, which coasts on the last rate for up to ``max_misses`` frames). A distance [m]: no
+            chi-square gate; a measurement farther than this from the prediction re-initializes the filter on
+            itself at once (the selected echo jumped, e.g. the path moved to another echo: the filter must
+            neither hold nor extrapolate a stale rate), every other one is filtered.
     """
 
     def __init__(
@@ -40,11 +45,13 @@ class RangeFilter:
         accel_std_m_per_s2: float = 0.5,
         gate_chi2: float = 9.0,
         max_misses: int = 10,
+        reset_m: float | None = None,
     ) -> None:
         self.r_var = float(meas_std_m) ** 2
         self.q_acc = float(accel_std_m_per_s2) ** 2
         self.gate_chi2 = float(gate_chi2)
         self.max_misses = int(max_misses)
+        self.reset_m = None if reset_m is None else float(reset_m)
         self.reset()
 
     def reset(self) -> None:
@@ -73,7 +80,13 @@ class RangeFilter:
         p11 = self.p11 + q * dt * dt
         s = p00 + self.r_var
         nu = z - x
-        passed = nu * nu / s <= self.gate_chi2
+        if self.reset_m is not None:
+            if not abs(nu) <= self.reset_m:
+                self._init(z, t)
+                return z, False
+            passed = True
+        else:
+            passed = nu * nu / s <= self.gate_chi2
         v = self.v
         if passed:
             k0, k1 = p00 / s, p01 / s
