@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from radareye.config import default_config
 from radareye.dsp.types import MountGeometry
@@ -73,7 +74,7 @@ def test_frames_without_any_echo_coast_then_give_nan() -> None:
     """After a lock, frames holding no echo at all repeat the last level at zero confidence for ``coast_frames``
     frames, then give no estimate (NaN), never a made-up level."""
     rng = np.random.default_rng(5)
-    pipe = Pipeline(CFG, GEO)
+    pipe = Pipeline(CFG, GEO, driver_options={"coast_frames": 10})
     echoes = [(H_M - 0.03, 1000.0, 0.0)]
     last = None
     for i in range(30):
@@ -111,3 +112,91 @@ def test_a_far_candidate_does_not_make_the_level_jump() -> None:
         tr2.update_candidates(np.array([r_s]), np.array([0.0]), np.array([1.0]), i * 0.02, gate_m=None)
     far = tr2.update_candidates(np.array([r_s - 0.015]), np.array([0.0]), np.array([1.0]), 0.8, gate_m=None)
     assert abs(far.range_m - (r_s - 0.015)) < 1e-9
+
+
+def test_level_filter_averages_the_frame_to_frame_jitter_of_the_surface_echo() -> None:
+    """A static surface at 4 cm whose echo is pulled by up to +-2.5 mm from frame to frame (as the stream and ripple
+    do): the default pipeline reports the level with less than half the jitter of the chosen echo's own range
+    (``driver_options={"level_filter": False}``), and the same median."""
+    rng_j = np.random.default_rng(12)
+    pulls = rng_j.uniform(-0.0025, 0.0025, 150)
+    out = {}
+    for name, opts in (("filtered", None), ("raw", {"level_filter": False})):
+        rng = np.random.default_rng(13)
+        pipe = Pipeline(CFG, GEO, driver_options=opts)
+        lv = [
+            pipe.process(raw_frame([(H_M - 0.04 + p, 1000.0, 0.0)], 20.0, rng, i)).level_cm for i, p in enumerate(pulls)
+        ]
+        out[name] = np.array(lv[30:]) - 4.0
+    assert np.std(out["filtered"]) < 0.5 * np.std(out["raw"]), (np.std(out["filtered"]), np.std(out["raw"]))
+    assert abs(np.median(out["filtered"]) - np.median(out["raw"])) < 0.03
+
+
+def _empty_container_echoes(ring_rel: float = -0.97) -> list[tuple[float, complex, float]]:
+    """An empty container's bottom as physical optics gives it (its specular point at H and, ring_rel times that,
+    its edge ring at sqrt(H^2 + a^2), 2.7 mm behind), the table seen through the bottom 1.2 cm beyond and the
+    rim, stronger than the bottom (near the Fresnel-zone null the bottom's mirror and ring almost cancel)."""
+    a = GEO.container_radius_m
+    return [
+        (H_M, 1000.0j, 0.0),
+        (math.hypot(H_M, a), 1000.0j * ring_rel, 0.0),
+        (H_M + 0.012, 400.0, 0.0),
+        (RIM_M, 1500.0, 0.0),
+    ]
+
+
+def test_empty_container_bottom_with_its_edge_ring_is_found_at_the_radar_height() -> None:
+    """The bottom's mirror-and-ring pair plus the table: free echoes split the cluster (a level 2-3 mm off
+    throughout without the bottom hypothesis, ``bottom_bins=0``); with it (default) the level is the bottom's
+    within 1 mm once the static model is learned (10 frames; the fit of the first frames' mean is not yet poor
+    enough to try it, and they start 2.5 mm off)."""
+    levels = {}
+    for name, opts in (("default", None), ("free", {"bottom_bins": 0.0})):
+        rng = np.random.default_rng(14)
+        pipe = Pipeline(CFG, GEO, measure_options=opts)
+        frames = [raw_frame(_empty_container_echoes(), 10.0, rng, i) for i in range(40)]
+        levels[name] = np.array([pipe.process(f).level_cm for f in frames])
+    assert np.median(np.abs(levels["free"][10:])) > 0.15, levels["free"]  # the scene is a real test
+    assert np.abs(levels["default"][10:]).max() < 0.1, levels["default"]
+    assert np.median(np.abs(levels["default"][10:])) < 0.03
+
+
+def _shallow_fill(level_m: float, ring: float, sigma: float = 10.0, measure_options: dict | None = None) -> np.ndarray:
+    """Levels [cm] of 40 frames of a static fill ``level_m`` deep: the surface echo and its edge ring (``ring``
+    times it, sqrt(R^2 + a^2) behind), the rim, the table beyond the bottom (water hides the bottom)."""
+    r_s = H_M - level_m
+    echoes = [
+        (r_s, 1000.0, 0.0),
+        (math.hypot(r_s, GEO.container_radius_m), 1000.0 * ring, 0.0),
+        (RIM_M, 1500.0, 0.0),
+        (H_M + 0.012, 100.0, 0.0),
+    ]
+    rng = np.random.default_rng(15)
+    pipe = Pipeline(CFG, GEO, measure_options=measure_options)
+    return np.array([pipe.process(raw_frame(echoes, sigma, rng, i)).level_cm for i in range(40)])
+
+
+@pytest.mark.parametrize("level_m", [0.015, 0.03])
+def test_bottom_hypothesis_does_not_take_a_shallow_fill(level_m: float) -> None:
+    """A static fill 1.5 or 3 cm deep with a ring of 0.3 of the surface's echo: the level is the surface's within
+    1 mm from the first frames on, never the radar height's."""
+    lv = _shallow_fill(level_m, -0.3)
+    assert np.all(np.isfinite(lv))
+    assert np.abs(lv - 100.0 * level_m).max() < 0.1, lv
+
+
+def test_full_strength_surface_ring_is_resolved_with_a_finer_static_separation() -> None:
+    """The ring as physical optics gives it for isotropic antennas (-0.97 of the surface's echo, 2.8 mm behind) on
+    a 1.5 cm fill: with ``static_min_sep_bins=0.04`` the static fit resolves the pair and the level is the
+    surface's within 1 mm once the model is learned (10 frames)."""
+    lv = _shallow_fill(0.015, -0.97, measure_options={"static_min_sep_bins": 0.04})
+    assert np.abs(lv[10:] - 1.5).max() < 0.1, lv
+
+
+@pytest.mark.xfail(strict=True, reason="known: the default static separation (0.08 bin) merges a full-strength ring")
+def test_full_strength_surface_ring_with_the_default_static_separation() -> None:
+    """Known limitation (see ``EspritStage``'s ``static_min_sep_bins``): merged, the surface and its ring leave a
+    model error that a spurious echo near the bottom takes; the start goes there and the level stays near 0.8 cm
+    for a 1.5 cm fill."""
+    lv = _shallow_fill(0.015, -0.97)
+    assert np.abs(lv[10:] - 1.5).max() < 0.1, lv

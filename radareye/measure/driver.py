@@ -30,6 +30,15 @@ edge ring at sqrt(H^2 + a^2)); the edge ring sqrt(R^2 + a^2) of a resolved echo 
 finite mirror's physical-optics pair). A frame left without any candidate repeats the last estimate at zero
 confidence for up to ``coast_frames`` frames, then gives NaN.
 
+Reported level: the range of the echo the tracker chose is smoothed by a constant-velocity Kalman filter
+(``level_filter``; :class:`radareye.track.kalman.RangeFilter` with ``reset_m``): 2 mm per-frame measurement
+noise and a white acceleration of ``filter_accel_m_per_s2`` (0.12 m/s^2: at 50 Hz the steady-state gains of
+an alpha-beta filter with alpha 0.2, beta 0.02, a time constant of about five frames, and no lag on a steady
+fill), re-initialized on the measurement whenever that lies more than ``filter_reset_m`` (1.5 cm) from the
+prediction (the path moved to another echo: nothing is held or extrapolated). The resolved echo's range
+jitters from frame to frame by a few millimetres while the stream and ripple disturb the surface; the filter
+averages that out. The stage's prior and the surface's magnitude follow the unfiltered range.
+
 Inner trackers without ``update_candidates`` get the spectrum itself and the stage refines the estimate:
 the level of the candidate nearest the tracker's range (within ``refine_window_m``) replaces the tracker's.
 """
@@ -45,6 +54,7 @@ from radareye.dsp.types import Spectrum
 from radareye.estimate import LevelEstimate
 from radareye.measure.base import Candidate, MeasureError, MeasureStage, candidates_to_arrays, surface_candidate
 from radareye.track.base import level_cm_from_range, range_m_from_level
+from radareye.track.kalman import RangeFilter
 
 
 class MeasuredTracker:
@@ -65,7 +75,9 @@ class MeasuredTracker:
             the bottom; allows for an error of the given radar height), nor any beyond the bottom's edge ring
             sqrt(H^2 + a^2) less half of ``ring_tol_m`` [m].
         coast_frames: frames in a row without any candidate for which the last estimate is repeated (at zero
-            confidence) before the tracker itself decides (NaN with no candidates).
+            confidence) before the tracker itself decides (NaN with no candidates). 50 (1 s at 50 Hz): in the
+            simulator's pre-pour frames the gripper moving in above an empty container hides the bottom's echo
+            from the stage for up to 35 frames (10: 0.9 % of the pour suite's frames NaN, p95 0.33 cm as now).
         fallback_m: after the pre-pour frames, when no candidate lies within this distance of the tracked range
             the spectrum's peak within it is added as one, if its magnitude is at least a quarter of the
             surface echo's recent magnitude [m].
@@ -83,6 +95,10 @@ class MeasuredTracker:
             finite mirror's edge ring and left out (0: kept); also the margin of the bottom's own ring.
         start_rel: pre-pour frames offer the tracker only the farthest candidate whose magnitude is at least
             this fraction of the strongest's (see :meth:`_start_candidates`); 0: all of them.
+        start_local_rel: ... and not below this fraction of an echo less than one range bin nearer (0: off).
+        level_filter: smooth the reported range (see the module docstring); False: the chosen echo's range.
+        filter_accel_m_per_s2: the filter's white-acceleration standard deviation [m/s^2].
+        filter_reset_m: a measurement this far [m] from the filter's prediction re-initializes it.
     """
 
     def __init__(
@@ -94,13 +110,17 @@ class MeasuredTracker:
         refine_window_m: float = 0.02,
         rim_guard_m: float = 0.01,
         beyond_bottom_m: float = 0.003,
-        coast_frames: int = 10,
+        coast_frames: int = 50,
         fallback_m: float = 0.01,
         weight_knee: float = 0.25,
         static_weight: float = 0.2,
         static_match_m: float = 5e-4,
         ring_tol_m: float = 1e-3,
         start_rel: float = 0.1,
+        start_local_rel: float = 0.25,
+        level_filter: bool = True,
+        filter_accel_m_per_s2: float = 0.12,
+        filter_reset_m: float = 0.015,
     ):
         self.stage = stage
         self.tracker = tracker
@@ -120,10 +140,15 @@ class MeasuredTracker:
 
             self._peaks_near = PeakStage(cfg, self.grid, self.geometry, n_peaks=1, search_bins=0.25)
         self.start_rel = float(start_rel)
+        self.start_local_rel = float(start_local_rel)
+        self.stage_bin_m = float(getattr(stage, "bin_m", 0.0416))
         self.weight_knee = float(weight_knee)
         self.static_weight = float(static_weight)
         self.static_match_m = float(static_match_m)
         self.ring_tol_m = float(ring_tol_m)
+        self.level_filter = bool(level_filter)
+        self.filter_accel_m_per_s2 = float(filter_accel_m_per_s2)
+        self.filter_reset_m = float(filter_reset_m)
         h = float(self.geometry.radar_height_m)
         a = self.geometry.container_radius_m
         self._r_max_m = h + self.beyond_bottom_m
@@ -165,6 +190,11 @@ class MeasuredTracker:
         self._start_range_m = math.nan
         self._surface_mag = 0.0
         self._coast_left = 0
+        self._filter = (
+            RangeFilter(meas_std_m=0.002, accel_std_m_per_s2=self.filter_accel_m_per_s2, reset_m=self.filter_reset_m)
+            if self.level_filter
+            else None
+        )
 
     def _pre_pour_candidates(self, spectrum: Spectrum) -> list[Candidate] | None:
         """Candidates of a pre-pour frame from the static echoes of all pre-pour frames so far (their coherent
@@ -224,9 +254,22 @@ class MeasuredTracker:
         if not cands or self.start_rel <= 0.0:
             return cands
         floor = self.start_rel * max(loudest, max(abs(c.amplitude) for c in cands))
-        if not any(abs(c.amplitude) >= floor for c in cands):
+        strong = [c for c in cands if abs(c.amplitude) >= floor]
+        if not strong:
             return []
-        return [max((c for c in cands if abs(c.amplitude) >= floor), key=lambda c: c.range_m)]
+        if self.start_local_rel > 0.0:
+            # an echo within one range bin behind a much stronger one is that echo's model error (a pair the
+            # data do not resolve, split by the fit), not a surface the stronger one hides
+            cell = self.stage_bin_m
+            strong = [
+                c
+                for c in strong
+                if not any(
+                    0.0 < c.range_m - d.range_m <= cell and abs(c.amplitude) < self.start_local_rel * abs(d.amplitude)
+                    for d in cands
+                )
+            ]
+        return [max(strong, key=lambda c: c.range_m)]
 
     def _weights(self, ranges_m: np.ndarray, amps: np.ndarray) -> np.ndarray:
         """Weights of the candidates in the path's cost (float [C], in [0, 1]): min(1, |A| / (knee max |A|)), so
@@ -272,7 +315,9 @@ class MeasuredTracker:
                 cands = cands + [
                     c
                     for c in self._peaks_near.measure(spectrum, prior)
-                    if abs(c.range_m - prior) <= self.fallback_m and abs(c.amplitude) >= floor
+                    if abs(c.range_m - prior) <= self.fallback_m
+                    and abs(c.amplitude) >= floor
+                    and c.range_m <= self._r_max_m  # the physics limits hold for the stand-in too
                 ]
         if self._candidate_input:
             ranges, angles, amps = candidates_to_arrays(cands)
@@ -295,12 +340,13 @@ class MeasuredTracker:
                     )
         if est.valid:
             self._prior_m = est.range_m
-            self._last_est = est
             near = [abs(c.amplitude) for c in cands if abs(c.range_m - est.range_m) <= 1e-4]
             if near:  # the magnitude of the echo taken as the surface (slowly followed)
                 m = max(near)
                 self._surface_mag = m if self._surface_mag == 0.0 else 0.9 * self._surface_mag + 0.1 * m
             self._coast_left = self.coast_frames
+            est = self._smoothed(est, float(spectrum.time_s))
+            self._last_est = est
         if not self._learned and self._pre_done():
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
             if not math.isfinite(self._initial_range_m) and math.isfinite(self._start_range_m):
@@ -312,6 +358,14 @@ class MeasuredTracker:
             self._pre = []
             self._learned = True
         return est
+
+    def _smoothed(self, est: LevelEstimate, time_s: float) -> LevelEstimate:
+        """``est`` with its range through the level filter (the level moves with the range: the surface's
+        specular path, level = H - range); unchanged without the filter or a finite time."""
+        if self._filter is None or not math.isfinite(time_s):
+            return est
+        r, _ = self._filter.update(float(est.range_m), time_s)
+        return LevelEstimate(est.level_cm - 100.0 * (r - est.range_m), est.bin, est.confidence, r)
 
     def path(self) -> np.ndarray:
         """The inner tracker's path (int [T, 2])."""

@@ -299,6 +299,34 @@ class EspritStage(MeasureStage):
             ones less those on a released echo (no ESPRIT); AIC charges only the released echoes. "off": full H1
             only; "first": H1t first, the full H1 (ESPRIT on the raw frame) only when H1t does not beat H0 or
             releases nothing; "replace": the full H1 only when H1t releases nothing.
+        static_min_sep_bins: ``min_sep_bins`` of :meth:`learn_static` (None: the same). Finer (0.04) resolves a
+            liquid surface and its own edge ring sqrt(R^2 + a^2), 2.7-3.5 mm behind it, in the coherent mean of
+            the pre-pour frames: the simulator's static-fill suite 0.042 -> 0.017 cm median, but on the
+            independent synthesizer's 5.9 cm-bin waveform (slope-100) the empty bottom and the table 1.6 cm
+            behind it split into a pair with the bottom 6 mm beyond the radar height, and the start went to the
+            rim (pouring max 2.2 cm). Off by default.
+        pair_bins: :meth:`learn_static` tries to replace the closest two learned echoes by one while they lie
+            within this many bins, and keeps whichever the data prefer (AIC; 0: off).
+        ring_tol_m: a learned echo within this distance [m] of the pre-pour surface's edge ring sqrt(R^2 + a^2)
+            (physical optics of a finite mirror of the opening's radius a: 2.7-3.5 mm behind it, nearly as strong,
+            in antiphase) is that ring (0: none is).
+        ring_hold_m: while the prior lies within this distance [m] of the pre-pour surface, H1 holds that
+            surface's ring by its prior instead of releasing it: the ring stays where the surface is, and
+            released, its column (2.7 mm from the surface's, nearly the same) took the surface's energy and the
+            surface's echo vanished from the candidates (the simulator's empty containers while the gripper
+            moves in). Once the surface has moved farther, the ring is released like any static echo.
+        bottom_bins: the bottom hypothesis of :meth:`learn_static` (0: off): the free echoes learned within this
+            many bins of the radar height H are replaced by fixed echoes at H (the container's bottom seen
+            straight down) and at its edge ring sqrt(H^2 + a^2) when the opening's radius a is known, and the
+            data decide by penalized misfit (AIC). An empty container's bottom is a finite mirror plus its
+            ring 2-3 mm behind, in antiphase, and the table below; free poles split that cluster into a pair
+            several millimetres off (the simulator's empty pre-pour frames: level +0.1 to +0.75 cm).
+        bottom_chi2: the bottom hypothesis is tried only when the free echoes leave a misfit above this many
+            times the noise (per complex value of the frames' mean): a pair of fixed echoes 3 mm apart can
+            stand for any echo within a few millimetres (large antiphase amplitudes), so it must mend a fit
+            that fails, not refine one that works. Measured on the simulator's static fills (10 frames): the
+            free fit of an empty container leaves 70-200 times the noise, that of a 1.5 cm fill (its surface
+            1.4 cm from the bottom, which the pair took with a threshold of 3) about 3 times.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
     """
 
@@ -329,6 +357,12 @@ class EspritStage(MeasureStage):
         sticky_same_bins: float = 0.1,
         h1_targeted: str = "off",
         h1_release_rel: float = 0.0,
+        static_min_sep_bins: float | None = None,
+        pair_bins: float = 0.25,
+        ring_tol_m: float = 1e-3,
+        ring_hold_m: float = 0.01,
+        bottom_bins: float = 0.35,
+        bottom_chi2: float = 10.0,
         spacing_m: float | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
@@ -357,6 +391,12 @@ class EspritStage(MeasureStage):
             raise MeasureError(f"EspritStage: h1_targeted must be 'off', 'first' or 'replace', got {h1_targeted!r}")
         self.h1_targeted = str(h1_targeted)
         self.h1_release_rel = float(h1_release_rel)
+        self.static_min_sep_bins = None if static_min_sep_bins is None else float(static_min_sep_bins)
+        self.pair_bins = float(pair_bins)
+        self.ring_tol_m = float(ring_tol_m)
+        self.ring_hold_m = float(ring_hold_m)
+        self.bottom_bins = float(bottom_bins)
+        self.bottom_chi2 = float(bottom_chi2)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
@@ -452,6 +492,7 @@ class EspritStage(MeasureStage):
         self._forget()
         self._fixed_cache: dict[tuple[bytes, bytes, bytes], tuple] = {}
         self._fixed_same: tuple | None = None
+        self._ring_idx = -1  # index of the pre-pour surface's edge ring among the static echoes (-1: none)
 
     # ---- helpers --------------------------------------------------------------------------------------
     def _omega_to_range(self, omega: np.ndarray, sin_phi: np.ndarray) -> np.ndarray:
@@ -788,11 +829,14 @@ class EspritStage(MeasureStage):
         g = guard_bins * self.bin_m
         return (r > lo - g) & (r < hi + g)
 
-    def _initial_poles(self, y: np.ndarray, max_order: int, guard_bins: float = 0.5) -> np.ndarray:
-        """ESPRIT poles [rad/sample] within ``guard_bins`` of the window from the decimated samples y [M, n_dec]."""
+    def _initial_poles(
+        self, y: np.ndarray, max_order: int, guard_bins: float = 0.5, sep_bins: float | None = None
+    ) -> np.ndarray:
+        """ESPRIT poles [rad/sample] within ``guard_bins`` of the window from the decimated samples y [M, n_dec],
+        neighbours closer than ``sep_bins`` (default ``min_sep_bins``) merged."""
         z = esprit_poles(y, None, max_order)
         omega = self.omega_c + np.angle(z) / self.decimation
-        return self._merge(np.sort(omega[self._in_band(omega, guard_bins)]))
+        return self._merge(np.sort(omega[self._in_band(omega, guard_bins)]), sep_bins)
 
     def _seed(self, omega: np.ndarray, prior_range_m: float | None) -> np.ndarray:
         """Add a free pole at the prior when no initial pole lies within ``seed_bins`` of it (ESPRIT on one
@@ -817,13 +861,13 @@ class EspritStage(MeasureStage):
             return fit
         return self._fit(yb, om[~weak], om_c, sin_c, mean_c, w_c, None)
 
-    def _merge(self, omega: np.ndarray) -> np.ndarray:
-        """Sorted poles with neighbours closer than ``min_sep_bins`` merged into their mean: an echo seen
-        from an angle has slightly different poles on the antennas (the wideband array term), which ESPRIT's
-        common-pole model can split into a close pair."""
+    def _merge(self, omega: np.ndarray, sep_bins: float | None = None) -> np.ndarray:
+        """Sorted poles with neighbours closer than ``sep_bins`` (default ``min_sep_bins``) merged into their
+        mean: an echo seen from an angle has slightly different poles on the antennas (the wideband array
+        term), which ESPRIT's common-pole model can split into a close pair."""
         if omega.shape[0] < 2:
             return omega
-        gap = self.min_sep_bins * self.bin_omega
+        gap = (self.min_sep_bins if sep_bins is None else sep_bins) * self.bin_omega
         apart = np.diff(omega) > gap
         if apart.all():  # no neighbours to merge (the usual case)
             return omega
@@ -937,16 +981,30 @@ class EspritStage(MeasureStage):
             w1 = self._static_w_free  # zeros: every static amplitude released
         else:
             w1 = np.where(release, 0.0, self._static_w)
+        held = self._holds_ring(prior_range_m)
+        if held:
+            w1 = w1.copy()
+            w1[self._ring_idx] = self._static_w[self._ring_idx]
         fit1 = self._prune(self._fit(yb, om1, om_c, sin_c, st.amplitudes, w1, None), yb, om_c, sin_c, st.amplitudes, w1)
         snr_c = self.n_k * (np.abs(fit1[3]) ** 2).sum(axis=1) / st.noise_var
         keep1 = snr_c >= self.drop_snr
         if release is not None:
             keep1 |= ~release  # a held echo stays
+        if held:
+            keep1[self._ring_idx] = True
         if not keep1.all():
             fit1 = self._fit(yb, fit1[0], om_c[keep1], sin_c[keep1], st.amplitudes[keep1], w1[keep1], None)
         n_rel = int(keep1.sum()) if release is None else int((keep1 & release).sum())
+        if held and (release is None or release[self._ring_idx]):
+            n_rel -= 1
         cost1 = self._last_cost / st.noise_var + 2.0 * (fit1[0].shape[0] * (1 + 2 * self.n_rx) + n_rel * 2 * self.n_rx)
         return fit1, keep1, cost1
+
+    def _holds_ring(self, prior_range_m: float | None) -> bool:
+        """Whether H1 holds the pre-pour surface's edge ring (see ``ring_hold_m``)."""
+        if self._ring_idx < 0 or prior_range_m is None or self.static is None:
+            return False
+        return abs(float(prior_range_m) - float(self.static.surface_range_m)) <= self.ring_hold_m
 
     def _release_set(self, fit: tuple, omega0: np.ndarray) -> np.ndarray:
         """bool [Q]: the static echoes H1t releases: those within ``merge_bins`` of a free pole of H0 (its
@@ -963,6 +1021,7 @@ class EspritStage(MeasureStage):
     # ---- the interface --------------------------------------------------------------------------------
     def reset(self) -> None:
         self.static = None
+        self._ring_idx = -1
         self._static_omega = np.zeros(0)
         self._static_sin = np.zeros(0)
         self._static_dec = np.zeros((self.n_rx, 0, self.n_dec), dtype=np.complex128)
@@ -970,6 +1029,116 @@ class EspritStage(MeasureStage):
         self._fixed_cache.clear()
         self._fixed_same = None
         self._forget()
+
+    def _merge_close_pairs(
+        self,
+        yb: np.ndarray,
+        om: np.ndarray,
+        sin_phi: np.ndarray,
+        amps: np.ndarray,
+        nv: float,
+        var: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Model order by AIC for close pairs of a static fit: while the closest two free echoes lie within
+        ``pair_bins``, the fit with the pair replaced by one echo (at their magnitude-weighted mean) is tried and
+        kept when its penalized misfit is not larger. Two echoes a small fraction of a bin apart that the data
+        do not resolve come out of the Gauss-Newton fit as an ill-conditioned pair (large antiphase amplitudes,
+        ranges several millimetres either side): a liquid surface and its edge ring at low SNR gave such
+        pairs, 1 cm apart, whose far member started the surface's path.
+
+        Args / Returns: the fit (poles [P], sin [P], amplitudes [P, M], noise variance) of ``yb`` (complex [M,
+        n_basis]); ``var`` the known noise variance of ``yb`` (None: the fit's residual estimate ``nv``)."""
+        if self.pair_bins <= 0:
+            return om, sin_phi, amps, nv
+        k_real = 1 + 2 * self.n_rx
+        none = np.zeros(0)
+        empty = np.zeros((0, self.n_rx), dtype=np.complex128)
+        cost = self._last_cost
+        while om.shape[0] >= 2:
+            v = var if var is not None else nv
+            if not v > 0.0:
+                break
+            order = np.argsort(om)
+            gaps = np.diff(om[order])
+            i = int(np.argmin(gaps))
+            if gaps[i] > self.pair_bins * self.bin_omega:
+                break
+            a, b = order[i], order[i + 1]
+            ma, mb = np.abs(amps[a]).mean(), np.abs(amps[b]).mean()
+            start = np.append(np.delete(om, [a, b]), (ma * om[a] + mb * om[b]) / max(ma + mb, 1e-300))
+            fit = self._fit(yb, np.sort(start), none, none, empty, none, var)
+            if self._last_cost / v + 2.0 * fit[0].shape[0] * k_real > cost / v + 2.0 * om.shape[0] * k_real:
+                self._last_cost = cost
+                break
+            om, sin_phi, amps, nv, cost = fit[0], fit[1], fit[2], fit[4], self._last_cost
+        return om, sin_phi, amps, nv
+
+    def _bottom_hypothesis(
+        self,
+        yb: np.ndarray,
+        om: np.ndarray,
+        sin_phi: np.ndarray,
+        amps: np.ndarray,
+        ranges: np.ndarray,
+        cost_free: float,
+        var: float,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The static fit with the bottom at its known range (see ``bottom_bins``), if the data prefer it.
+
+        Args: the mean pre-pour frame in the basis ``yb`` (complex [M, n_basis]), the free fit (poles [P], sin
+        [P], amplitudes [P, M], ranges [P] [m]), its misfit ``cost_free`` (times sigma^2) and the noise
+        variance ``var`` of ``yb``. Returns (poles, sin, amplitudes, ranges) of the chosen model: the fixed
+        bottom echoes first.
+        """
+        geo = self.geometry
+        h = float(geo.radar_height_m)
+        # the echo the bottom may replace: the free echo nearest H that is not beyond it (those beyond are the
+        # table and the floor seen through the bottom)
+        dist = np.where(ranges <= h + 1e-3, np.abs(ranges - h), np.inf)
+        if not dist.min() <= self.bottom_bins * self.bin_m or not var > 0.0:
+            return om, sin_phi, amps, ranges
+        if cost_free / var <= self.bottom_chi2 * yb.size:
+            return om, sin_phi, amps, ranges  # the free echoes explain the frames: nothing to replace
+        # the bottom is seen only through an empty container: liquid is opaque, so an echo between the rim (the
+        # window's start when the container height is unknown) and the bottom as strong as the one the bottom
+        # would replace is a surface or an object above the bottom
+        mag = np.abs(amps).mean(axis=1)
+        i_rep = int(np.argmin(dist))
+        lo = self.range_window[0]
+        h_c = getattr(geo, "container_height_m", None)
+        if h_c is not None and geo.container_radius_m is not None:
+            lo = math.hypot(h - float(h_c), float(geo.container_radius_m)) + 0.01
+        inside = (ranges >= lo) & (ranges < h - self.bottom_bins * self.bin_m)
+        if (mag[inside] >= mag[i_rep]).any():
+            return om, sin_phi, amps, ranges
+        near = np.arange(om.shape[0]) == i_rep  # the others are started where they were
+        a = geo.container_radius_m
+        r_fix = np.array([h, math.hypot(h, float(a))] if a else [h])
+        s_fix = np.full(r_fix.shape[0], math.sin(-float(geo.tilt_rad)))
+        om_fix = self.beta * (r_fix - 0.25 * (self.n_rx - 1) * self.spacing_m * s_fix)
+        n_fix = r_fix.shape[0]
+        om_b, sin_b, amps_b, amps_fix, _, _ = self._fit(
+            yb,
+            om[~near],
+            om_fix,
+            s_fix,
+            np.zeros((n_fix, self.n_rx), dtype=np.complex128),
+            np.zeros(n_fix),
+            var,
+        )
+        k_real = 1 + 2 * self.n_rx  # real parameters of a free echo: its pole and M complex amplitudes
+        aic_free = cost_free / var + 2.0 * om.shape[0] * k_real
+        aic_b = self._last_cost / var + 2.0 * (om_b.shape[0] * k_real + n_fix * 2 * self.n_rx)
+        if aic_b > aic_free:
+            return om, sin_phi, amps, ranges
+        # the bottom pair must stand for the echo it replaced, not mop up a residual beside a free echo that
+        # moved onto the bottom: no free echo may end within half of ``bottom_bins`` of H
+        r_b = self._omega_to_range(om_b, sin_b)
+        if r_b.shape[0] and np.abs(r_b - h).min() <= 0.5 * self.bottom_bins * self.bin_m:
+            return om, sin_phi, amps, ranges
+        om = np.concatenate([om_fix, om_b])
+        sin_phi = np.concatenate([s_fix, sin_b])
+        return om, sin_phi, np.concatenate([amps_fix, amps_b]), self._omega_to_range(om, sin_phi)
 
     def learn_static(self, spectra: Sequence[Spectrum], surface_range_m: float | None = None) -> StaticModel:
         """Learn the static echoes from pre-pour frames (the echo nearest ``surface_range_m`` left out).
@@ -996,21 +1165,37 @@ class EspritStage(MeasureStage):
         noise_var = float(np.mean(np.abs(yb_all - yb_mean) ** 2) * n_t / (n_t - 1))
         # static echoes anywhere in the band (the window plus its guard) are learned: an echo just outside
         # the window still reaches the basis and must be in the model
-        omega0 = self._initial_poles(mean @ self._fdec, self.static_max_order, self.guard_bins + 1.0)
+        omega0 = self._initial_poles(
+            mean @ self._fdec, self.static_max_order, self.guard_bins + 1.0, self.static_min_sep_bins
+        )
         none = np.zeros(0)
         empty = np.zeros((0, self.n_rx), dtype=np.complex128)
         # (identical frames, e.g. one frame given twice: no spread to learn the noise from, the residual tells)
         fit_var = noise_var / n_t if noise_var > 0.0 else None
-        om, sin_phi, amps, _, _, _ = self._fit(yb_mean, omega0, none, none, empty, none, fit_var)
+        om, sin_phi, amps, _, nv, _ = self._fit(yb_mean, omega0, none, none, empty, none, fit_var)
+        om, sin_phi, amps, nv = self._merge_close_pairs(yb_mean, om, sin_phi, amps, nv, fit_var)
         ranges = self._omega_to_range(om, sin_phi)
+        if self.bottom_bins > 0 and self.geometry is not None and om.shape[0]:
+            cost_free = self._last_cost
+            om, sin_phi, amps, ranges = self._bottom_hypothesis(
+                yb_mean, om, sin_phi, amps, ranges, cost_free, fit_var if fit_var is not None else nv
+            )
         keep = np.ones(om.shape[0], dtype=bool)
         excluded = math.nan
+        ring_at = math.nan  # the range of the pre-pour surface's edge ring, when learned
         if surface_range_m is not None and om.shape[0]:
             j = int(np.argmin(np.abs(ranges - surface_range_m)))
             if abs(ranges[j] - surface_range_m) <= self.exclude_bins * self.bin_m:
                 keep[j] = False
                 excluded = float(surface_range_m)
+                a = None if self.geometry is None else self.geometry.container_radius_m
+                if a is not None and self.ring_tol_m > 0:
+                    d_ring = np.abs(ranges - math.hypot(float(ranges[j]), float(a)))
+                    d_ring[j] = np.inf
+                    if d_ring.min() <= self.ring_tol_m:
+                        ring_at = float(ranges[int(np.argmin(d_ring))])
         om, amps, sin_phi, ranges = om[keep], amps[keep], sin_phi[keep], ranges[keep]
+        self._ring_idx = int(np.flatnonzero(ranges == ring_at)[0]) if np.isfinite(ring_at) else -1
         # amplitude spread over the frames, the poles held fixed
         if om.shape[0]:
             v = self._columns(om, sin_phi, False)[0]  # [M, n_basis, Q]
