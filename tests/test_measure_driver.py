@@ -200,3 +200,46 @@ def test_full_strength_surface_ring_with_the_default_static_separation() -> None
     for a 1.5 cm fill."""
     lv = _shallow_fill(0.015, -0.97)
     assert np.abs(lv[10:] - 1.5).max() < 0.1, lv
+
+
+class _ScriptedTracker:
+    """An inner tracker that reports the nearest candidate, except on frame ``jump_at`` where it reports a range
+    ``jump_m`` away from every candidate (as a path switching onto another path does); NaN without candidates."""
+
+    name = "scripted"
+
+    def __init__(self, grid, geometry, jump_at: int, jump_m: float) -> None:
+        self.grid, self.geometry, self.jump_at, self.jump_m, self.n = grid, geometry, jump_at, jump_m, 0
+
+    def reset(self, initial=None) -> None:
+        self.n = 0
+
+    def path(self) -> np.ndarray:
+        return np.zeros((0, 2), dtype=int)
+
+    def update_candidates(self, ranges_m, angles_rad, amplitudes, time_s):
+        from radareye.estimate import LevelEstimate
+        from radareye.track.base import level_cm_from_range
+
+        self.n += 1
+        if len(ranges_m) == 0:
+            return LevelEstimate.none()
+        r = float(ranges_m[int(np.argmax(amplitudes))]) + (self.jump_m if self.n - 1 == self.jump_at else 0.0)
+        return LevelEstimate(level_cm_from_range(r, self.geometry), (0, 0), 1.0, r)
+
+
+def test_coasting_repeats_the_last_supported_estimate_not_a_jump() -> None:
+    """Frame 30 reports a level 2.5 cm from every echo (the inner tracker's path carried away); the echo-free
+    frames after it repeat the last estimate that had an echo under it (4 cm), not the jump."""
+    from radareye.dsp.beamform import default_grid
+    from radareye.measure import make_stage
+    from radareye.measure.driver import MeasuredTracker
+
+    grid = default_grid(CFG, GEO)
+    mt = MeasuredTracker(make_stage("esprit", CFG, grid, GEO), _ScriptedTracker(grid, GEO, 30, -0.025))
+    pipe = Pipeline(CFG, GEO, tracker=mt, grid=grid)
+    rng = np.random.default_rng(16)
+    out = [pipe.process(raw_frame([(H_M - 0.04, 1000.0, 0.0)], 20.0, rng, i)) for i in range(31)]
+    assert abs(out[29].level_cm - 4.0) < 0.05 and abs(out[30].level_cm - 4.0) > 1.0  # the jump is reported
+    held = [pipe.process(raw_frame([], 20.0, rng, 31 + k)) for k in range(5)]
+    assert all(abs(e.level_cm - out[29].level_cm) < 1e-9 and e.confidence == 0.0 for e in held), held

@@ -96,6 +96,9 @@ class MeasuredTracker:
         start_rel: pre-pour frames offer the tracker only the farthest candidate whose magnitude is at least
             this fraction of the strongest's (see :meth:`_start_candidates`); 0: all of them.
         start_local_rel: ... and not below this fraction of an echo less than one range bin nearer (0: off).
+        support_m: coasting repeats the last estimate that had a candidate within this distance [m] (the
+            tracker's gate): one the tracker's path carried away from every echo is not held for ``coast_frames``
+            (simulator, +10 dB interferers: 2.6 cm held for 45 frames of an empty container).
         level_filter: smooth the reported range (see the module docstring); False: the chosen echo's range.
         filter_accel_m_per_s2: the filter's white-acceleration standard deviation [m/s^2].
         filter_reset_m: a measurement this far [m] from the filter's prediction re-initializes it.
@@ -118,6 +121,7 @@ class MeasuredTracker:
         ring_tol_m: float = 1e-3,
         start_rel: float = 0.1,
         start_local_rel: float = 0.25,
+        support_m: float = 0.006,
         level_filter: bool = True,
         filter_accel_m_per_s2: float = 0.12,
         filter_reset_m: float = 0.015,
@@ -146,6 +150,7 @@ class MeasuredTracker:
         self.static_weight = float(static_weight)
         self.static_match_m = float(static_match_m)
         self.ring_tol_m = float(ring_tol_m)
+        self.support_m = float(support_m)
         self.level_filter = bool(level_filter)
         self.filter_accel_m_per_s2 = float(filter_accel_m_per_s2)
         self.filter_reset_m = float(filter_reset_m)
@@ -345,8 +350,12 @@ class MeasuredTracker:
                 m = max(near)
                 self._surface_mag = m if self._surface_mag == 0.0 else 0.9 * self._surface_mag + 0.1 * m
             self._coast_left = self.coast_frames
+            # an estimate without a candidate near it (the path's cell moved away from every echo, e.g. onto
+            # another path) is reported but not repeated while the frames that follow have no echo
+            supported = any(abs(c.range_m - est.range_m) <= self.support_m for c in cands)
             est = self._smoothed(est, float(spectrum.time_s))
-            self._last_est = est
+            if supported or self._last_est is None:
+                self._last_est = est
         if not self._learned and self._pre_done():
             surface = self._initial_range_m if math.isfinite(self._initial_range_m) else self._prior_m
             if not math.isfinite(self._initial_range_m) and math.isfinite(self._start_range_m):

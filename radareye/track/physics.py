@@ -375,6 +375,7 @@ class PhysicsTracker(Tracker):
         rate_margin_cm_per_s: extra rate allowed for slosh and ripple [cm/s].
         monotone: filling is monotone (see the module docstring); ``slosh_cells`` its tolerance.
         opening_window: restrict the path to cells inside the container's opening.
+        opening_margin_m: ... widened by this much [m] (:func:`radareye.track.base.opening_mask`).
         inside_container: restrict the path to ranges between the bottom and the rim
             (:func:`radareye.track.base.container_range_mask`).
         refine: sub-cell refinement at the tracked cell (:class:`radareye.track.refine.RangeRefiner`).
@@ -403,6 +404,7 @@ class PhysicsTracker(Tracker):
         monotone: bool | str = False,
         slosh_cells: int = 0,
         opening_window: bool = True,
+        opening_margin_m: float = 0.0,
         inside_container: bool = True,
         refine: str | None = "parabolic",
         level_filter: bool = False,
@@ -446,7 +448,10 @@ class PhysicsTracker(Tracker):
         else:
             area_m2 = math.pi * geometry.container_radius_m**2
             self.max_rate_m_per_s = float(max_flow_ml_per_s) * 1e-6 / area_m2 + self.rate_margin_cm_per_s / 100.0
-        self.mask = opening_mask(grid, geometry) if opening_window else np.ones(grid.shape, dtype=bool)
+        self.opening_margin_m = float(opening_margin_m)
+        self.mask = (
+            opening_mask(grid, geometry, self.opening_margin_m) if opening_window else np.ones(grid.shape, dtype=bool)
+        )
         if inside_container:
             self.mask &= container_range_mask(grid, geometry)
         allowed_j = np.flatnonzero(self.mask.any(axis=0))
