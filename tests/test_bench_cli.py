@@ -47,3 +47,14 @@ def test_unknown_suite_and_bad_folder_are_one_line_errors(tmp_path, capsys) -> N
     bad.write_text(REAL.replace('role = "pour"', 'role = "pouring"'))
     assert main(["bench", str(bad)]) == 2
     assert "group[1].role" in capsys.readouterr().err
+
+
+def test_independent_sweep_runs_a_capture_through_the_track_contract(tmp_path) -> None:
+    """benchmarks.independent_sweep: one capture of the independent synthesizer (no interferer) written and run
+    with the radar height and container radius only; the pouring error is the default's (< 0.2 cm median)."""
+    from benchmarks.independent_sweep import _run_one
+
+    name, pouring, every = _run_one(("pour-noint", str(tmp_path), {}))
+    assert name == "pour-noint" and (tmp_path / "pour-noint" / "capture.bin").exists()
+    assert pouring["empty"] == 0 and every["empty"] == 0
+    assert pouring["median"] < 0.2 and every["max"] < 2.0
