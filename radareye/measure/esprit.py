@@ -320,7 +320,11 @@ class EspritStage(MeasureStage):
             straight down) and at its edge ring sqrt(H^2 + a^2) when the opening's radius a is known, and the
             data decide by penalized misfit (AIC). An empty container's bottom is a finite mirror plus its
             ring 2-3 mm behind, in antiphase, and the table below; free poles split that cluster into a pair
-            several millimetres off (the simulator's empty pre-pour frames: level +0.1 to +0.75 cm).
+            several millimetres off (the simulator's empty pre-pour frames: level +0.1 to +0.75 cm). Only the
+            free echo nearest H and not beyond it is replaced, only when no free echo between the rim (the
+            window's start without the container height) and the bottom is as strong as it (liquid is opaque:
+            such an echo is a surface hiding the bottom), and only when no free echo of the result ends within
+            half of ``bottom_bins`` of H.
         bottom_chi2: the bottom hypothesis is tried only when the free echoes leave a misfit above this many
             times the noise (per complex value of the frames' mean): a pair of fixed echoes 3 mm apart can
             stand for any echo within a few millimetres (large antiphase amplitudes), so it must mend a fit
