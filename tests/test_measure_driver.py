@@ -243,3 +243,26 @@ def test_coasting_repeats_the_last_supported_estimate_not_a_jump() -> None:
     assert abs(out[29].level_cm - 4.0) < 0.05 and abs(out[30].level_cm - 4.0) > 1.0  # the jump is reported
     held = [pipe.process(raw_frame([], 20.0, rng, 31 + k)) for k in range(5)]
     assert all(abs(e.level_cm - out[29].level_cm) < 1e-9 and e.confidence == 0.0 for e in held), held
+
+
+def test_the_empty_bottoms_ring_leaves_the_static_model_once_the_surface_has_risen() -> None:
+    """After an empty start (the bottom and its ring learned, the ring as a static echo), liquid at 2 cm hides
+    the bottom: once the tracked surface is more than ``ring_hold_m`` above the learned one, the ring is no
+    longer in the static model, and the level is the new surface's."""
+    from radareye.measure.esprit import EspritStage
+
+    rng = np.random.default_rng(14)  # the frames of test_empty_container_bottom_with_its_edge_ring_...
+    pipe = Pipeline(CFG, GEO)
+    stage = pipe.tracker.stage
+    assert isinstance(stage, EspritStage)
+    for i in range(15):
+        pipe.process(raw_frame(_empty_container_echoes(), 10.0, rng, i))
+    ring_m = math.hypot(H_M, GEO.container_radius_m)
+    assert np.abs(stage.static.ranges_m - ring_m).min() < 1e-3  # learned with the bottom
+    level = None
+    for i in range(15, 140):  # fill 0 -> 2.5 cm at 1 cm/s, the bottom hidden as soon as there is liquid
+        depth = min(0.0002 * (i - 15), 0.025)
+        echoes = [(RIM_M, 1500.0, 0.0), (H_M + 0.012, 400.0, 0.0), (H_M - depth, 1000.0, 0.0)]
+        level = pipe.process(raw_frame(echoes if depth > 0 else _empty_container_echoes(), 10.0, rng, i))
+    assert stage.static.size == 0 or np.abs(stage.static.ranges_m - ring_m).min() > 1e-3
+    assert abs(level.level_cm - 2.5) < 0.1, level

@@ -105,6 +105,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -314,7 +315,7 @@ class EspritStage(MeasureStage):
             surface's ring by its prior instead of releasing it: the ring stays where the surface is, and
             released, its column (2.7 mm from the surface's, nearly the same) took the surface's energy and the
             surface's echo vanished from the candidates (the simulator's empty containers while the gripper
-            moves in). Once the surface has moved farther, the ring is released like any static echo.
+            moves in). Once the surface has moved farther, the ring leaves the static model for good.
         bottom_bins: the bottom hypothesis of :meth:`learn_static` (0: off): the free echoes learned within this
             many bins of the radar height H are replaced by fixed echoes at H (the container's bottom seen
             straight down) and at its edge ring sqrt(H^2 + a^2) when the opening's radius a is known, and the
@@ -1209,16 +1210,28 @@ class EspritStage(MeasureStage):
             amp_std = np.sqrt(np.mean(np.abs(coef - coef.mean(axis=1, keepdims=True)) ** 2, axis=(1, 2)))
         else:
             amp_std = np.zeros(0)
-        self.static = StaticModel(
-            ranges_m=ranges,
-            angles_rad=np.arcsin(sin_phi),
-            amplitudes=amps,
-            amplitude_std=amp_std,
-            noise_var=noise_var,
-            n_frames=n_t,
-            surface_range_m=excluded,
-            n_incomplete=len(spectra) - n_t,
+        self._install_static(
+            StaticModel(
+                ranges_m=ranges,
+                angles_rad=np.arcsin(sin_phi),
+                amplitudes=amps,
+                amplitude_std=amp_std,
+                noise_var=noise_var,
+                n_frames=n_t,
+                surface_range_m=excluded,
+                n_incomplete=len(spectra) - n_t,
+            ),
+            om,
+            sin_phi,
         )
+        self._forget()
+        return self.static
+
+    def _install_static(self, model: StaticModel, om: np.ndarray, sin_phi: np.ndarray) -> None:
+        """Make ``model`` (with its poles ``om`` [Q] and sin(angle) ``sin_phi`` [Q]) the static model of
+        :meth:`measure`: its fixed columns, mean clutter and amplitude priors."""
+        amps, amp_std, noise_var = model.amplitudes, model.amplitude_std, model.noise_var
+        self.static = model
         self._static_omega = om
         self._static_sin = sin_phi
         w = om[None, :] - self._m_c[:, None] * self._kappa * sin_phi[None, :]  # [M, Q]
@@ -1238,8 +1251,30 @@ class EspritStage(MeasureStage):
             self._static_w_free = math.sqrt(noise_var) / np.maximum(rel * np.abs(amps).mean(axis=1), 1e-30)
         else:
             self._static_w_free = np.zeros(om.shape[0])
+
+    def _drop_surface_ring(self, prior_range_m: float | None) -> None:
+        """Once the surface has moved more than ``ring_hold_m`` from where it was learned, its edge ring (a static
+        echo of the model so far) is gone with it: it leaves the static model for good. Kept, its column (the
+        bottom's ring under the liquid) went on pulling every later fit and made H1 run on most frames."""
+        if self._ring_idx < 0 or prior_range_m is None or not math.isfinite(prior_range_m) or self.static is None:
+            return
+        st = self.static
+        if abs(float(prior_range_m) - float(st.surface_range_m)) <= self.ring_hold_m:
+            return
+        keep = np.arange(st.size) != self._ring_idx
+        self._ring_idx = -1
+        self._install_static(
+            replace(
+                st,
+                ranges_m=st.ranges_m[keep],
+                angles_rad=st.angles_rad[keep],
+                amplitudes=st.amplitudes[keep],
+                amplitude_std=st.amplitude_std[keep],
+            ),
+            self._static_omega[keep],
+            self._static_sin[keep],
+        )
         self._forget()
-        return self.static
 
     def measure(self, spectrum: Spectrum, prior_range_m: float | None = None) -> list[Candidate]:
         """The echoes of one frame inside the range window, strongest first (see the module docstring).
@@ -1247,6 +1282,7 @@ class EspritStage(MeasureStage):
         ``prior_range_m`` seeds a free pole when ESPRIT found none near it (e.g. the surface within
         ``merge_bins`` of nothing but noise-level evidence)."""
         x = check_r(self.cfg, spectrum)
+        self._drop_surface_ring(prior_range_m)
         # the one K-length product in single precision (r is complex64 ADC data; its rounding, ~1e-7 of the
         # signal, is far below any noise), everything after it in double precision
         both = (x.astype(np.complex64, copy=False) @ self._proj64).astype(np.complex128)
