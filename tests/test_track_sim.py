@@ -45,5 +45,5 @@ def test_physics_keeps_lock_on_a_simulated_pour() -> None:
     assert np.isfinite(phys).all()
     # peak picking jumps to the stream / source container in some frames; physics never leaves the surface
     assert (err["peak"] > 3.0).sum() >= 2
-    assert phys.max() < 2.0  # measured 0.53 cm (peak: 8.85 cm)
-    assert np.median(phys) < 0.2  # measured 0.070 cm (peak: 0.31 cm)
+    assert phys.max() < 2.0  # measured 0.38 cm (peak: 8.85 cm)
+    assert np.median(phys) < 0.2  # measured 0.061 cm (peak: 0.31 cm)
