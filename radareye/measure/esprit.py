@@ -279,7 +279,10 @@ class EspritStage(MeasureStage):
         sticky_ratio: sticky hypothesis (0 turns it off): after a frame whose H0 / H1 decision was made with
             both fitted, the winner is fitted first on the next frames and the other hypothesis is skipped while
             the winner's penalized cost is at most ``sticky_ratio`` times the previous frame's (and an echo is
-            near the prior); otherwise both are fitted as without it. Stateful: ``reset``.
+            near the prior); otherwise both are fitted as without it. Stateful: ``reset``. 1 (the winner kept while
+            its cost does not grow; 0.9 before): pour suite p95 0.302 -> 0.295 cm, the independent sweep's mean
+            pouring p95 0.296 -> 0.282 cm, 5 % less time per frame on the simulated pours (1.2: 0.304 / 0.345,
+            1.5: 0.316 / 0.314 cm; the decisions are chaotic, so neighbouring values scatter).
         sticky_frames: at most this many consecutive frames are decided by the sticky hypothesis alone; then
             both hypotheses are fitted again.
         sticky_same_bins: when the sticky H1 was rejected and ESPRIT on the raw frame starts H1 from the same
@@ -357,7 +360,7 @@ class EspritStage(MeasureStage):
         exclude_bins: float = 0.5,
         warm_frames: int = 8,
         warm_needs_fit: bool = True,
-        sticky_ratio: float = 0.9,
+        sticky_ratio: float = 1.0,
         sticky_frames: int = 3,
         sticky_same_bins: float = 0.1,
         h1_targeted: str = "off",
