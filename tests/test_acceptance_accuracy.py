@@ -146,7 +146,7 @@ def test_physics_pour_with_0db_interferer_keeps_lock_where_peak_jumps(runs: _Run
     s_phy = _stats(lv_phy, truth, pouring == 1)
     s_peak = _stats(lv_peak, truth, pouring == 1)
     print(f"pour 0 dB @14 deg: physics {_fmt(s_phy)}; peak {_fmt(s_peak)}")
-    # measured with the esprit stage (default): median 0.050, p95 0.16, max 0.28 cm (spectrum path: 0.47 / 1.55)
+    # measured with the esprit stage (default): median 0.052, p95 0.16, max 0.28 cm (spectrum path: 0.47 / 1.55)
     assert s_phy["median"] < 0.2
     assert s_phy["p95"] < 1.0
     assert s_phy["max"] < 2.0
@@ -160,7 +160,7 @@ def test_physics_pour_with_6db_interferer_at_25deg(runs: _Runs) -> None:
     level, truth, pouring = runs.one("pour-6db-25deg")
     s = _stats(level, truth, pouring == 1)
     print(f"pour 6 dB @25 deg: physics {_fmt(s)}")
-    assert s["median"] < 0.2  # measured 0.040 (p95 0.12, max 0.34)
+    assert s["median"] < 0.2  # measured 0.037 (p95 0.12, max 0.34)
     assert s["max"] < 2.0
 
 
@@ -171,7 +171,7 @@ def test_physics_pour_with_6db_interferer_at_14deg(runs: _Runs) -> None:
     print(f"pour 6 dB @14 deg: physics {_fmt(s)}")
     # the interferer's range crosses the surface's inside one range bin, 14 deg off boresight: the spectrum path
     # follows it (median 1.02, p95 5.7 cm with --measure none); the esprit stage resolves the two echoes
-    # (measured 0.032 / 0.12 / max 0.17 cm)
+    # (measured 0.033 / 0.12 / max 0.17 cm)
     assert s["median"] < 0.2
     assert s["p95"] < 1.0
     assert s["max"] < 2.0
@@ -209,7 +209,7 @@ def test_physics_strong_rim_without_container_height(runs: _Runs) -> None:
 def test_capture_starting_mid_pour(runs: _Runs) -> None:
     """The capture starts while the level already rises (one still frame at 2 cm): the pre-pour frames the
     static start averages are not static and the moving surface cancels in their coherent mean. Measured:
-    pouring median 0.062, max 0.48 cm (single frames read the rim, 9 cm off, while the start reported the
+    pouring median 0.051, max 0.32 cm (single frames read the rim, 9 cm off, while the start reported the
     nearest candidate however far from the start's cell)."""
     level, truth, pouring = runs.one("mid-pour-start")
     s = _stats(level, truth, pouring == 1)
@@ -259,7 +259,7 @@ def test_oil_pour(runs: _Runs) -> None:
     print(f"oil pour: static {_fmt(s_static)}; pouring {_fmt(s_pour)}")
     # the bottom seen through the oil (4 dB over the surface, within about a bin of it) lies beyond the radar
     # height, where no surface can be, so the stage's resolved echoes leave it out: measured static 0.004,
-    # pouring 0.067 cm median (spectrum path, --measure none: 1.2 / 1.2 cm)
+    # pouring 0.064 cm median (spectrum path, --measure none: 1.2 / 1.2 cm)
     assert s_static["median"] < 0.1 and s_pour["median"] < 0.4
 
 
@@ -299,12 +299,12 @@ POUR_VARIANTS = {
     # pouring medians measured with the default esprit stage (in brackets: the spectrum path, --measure none)
     "aop-range-3tx-224": ("aop-range-3tx-224", synth.Scene(interferer_db=0.0), 0.3),  # 0.047 (0.44)
     "ods-range-3tx-128": ("ods-range-3tx-128", synth.Scene(interferer_db=0.0), 1.0),  # 0.063 (1.55; 11 cm bin)
-    "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 0.3),  # 0.050 (0.99; 5.9 cm bin)
-    "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 0.3),  # 0.059 (0.40)
+    "slope-100": ("slope-100", synth.Scene(interferer_db=0.0), 0.3),  # 0.052 (0.99; 5.9 cm bin)
+    "i-first-2tx-16loops": ("i-first-2tx-16loops", synth.Scene(interferer_db=0.0), 0.3),  # 0.055 (0.40)
     "height-0.25": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.25, container_height_m=0.08), 0.3),
     "offset-2cm": ("default", synth.Scene(interferer_db=0.0, lateral_offset_m=0.02), 0.3),  # 0.032 (0.55)
-    "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 0.3),  # 0.039 (0.42)
-    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 0.3),  # 0.044 (0.44)
+    "noise-100": ("default", synth.Scene(interferer_db=0.0, noise_std=100.0), 0.3),  # 0.040 (0.42)
+    "height-0.40": ("default", synth.Scene(interferer_db=0.0, radar_height_m=0.40), 0.3),  # 0.051 (0.44)
 }
 
 
