@@ -20,6 +20,8 @@ Keys:
   stage and clutter filter); ``pipeline_spectrum_ms`` the physics tracker on the spectrum (``measure="none"``,
   no clutter filter: beamforming, DP, parabolic refinement) and ``pipeline_adaptive_clutter_ms`` that with the
   adaptive clutter filter (the spectrum path's default).
+- ``pipeline_pour_ms`` / ``pipeline_pour_p99_ms``: the default pipeline on a pouring capture of the independent
+  synthesizer (:func:`_pour_pipeline_ms`), harder frames than the clean echo above.
 - ``tracker_ms_vs_T``: {"100", "1000", "10000": median ms of the physics update over the 100 updates that
   follow the T-th}; flat because each update is O(grid) whatever T. ``tracker_ms_vs_T_max`` gives the
   largest single update in each window (a ring commit, every 3072 updates, backtracks the 4096-slot ring;
@@ -59,6 +61,53 @@ def _frames(n: int, seed: int) -> list:
         adc = (np.broadcast_to(x, cfg.frame_shape) + 20.0 * noise).astype(np.complex64)
         out.append(RadarFrame(k, k * cfg.frame_period_s, adc))
     return out
+
+
+def _pour_pipeline_ms() -> tuple[float, float]:
+    """Median and p99 ms per frame of the default pipeline (physics behind esprit) on a pouring capture of the
+    independent synthesizer (``tests/independent_synth.py``: 0 -> 7 cm in 3.5 s, a 0 dB interferer at 14 deg
+    crossing the surface's range, stream, roughness; 290 frames): the frames the stage works hardest on, where
+    the single clean echo of :func:`_frames` is its easiest case."""
+    import argparse
+    import tempfile
+    import time
+    from pathlib import Path
+
+    import numpy as np
+
+    from radareye.dsp.types import MountGeometry
+    from radareye.io.registry import load_source_class
+    from radareye.pipeline import Pipeline
+    from tests import independent_synth as synth
+
+    root = Path(__file__).resolve().parents[1]
+    cfg_text = (root / "radareye" / "data" / "iwr6843_level.cfg").read_text()
+    with tempfile.TemporaryDirectory(prefix="latency-pour-") as tmp:
+        level, pouring = synth.static_then_fill(15, 175, 100, 0.0, 7.0)
+        scene = synth.Scene(interferer_db=0.0)
+        synth.write_capture(Path(tmp), cfg_text, level, pouring, scene, seed=14)
+        ns = argparse.Namespace(
+            adc=str(Path(tmp) / "capture.bin"),
+            cfg=str(Path(tmp) / "capture.cfg"),
+            iq_order=None,
+            layout=None,
+            packet_headers=False,
+            adc_bits=None,
+            device=None,
+        )
+        src = load_source_class("replay").from_args(ns)
+        frames = list(src)
+        src.close()
+    pipe = Pipeline(
+        src.config, MountGeometry(radar_height_m=scene.radar_height_m, container_radius_m=scene.container_radius_m)
+    )
+    ts = []
+    for f in frames:
+        t0 = time.perf_counter()
+        pipe.process(f)
+        ts.append(time.perf_counter() - t0)
+    ts_ms = np.asarray(ts[10:]) * 1e3  # past the pre-pour frames
+    return float(np.median(ts_ms)), float(np.percentile(ts_ms, 99))
 
 
 def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
@@ -135,6 +184,8 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
             ts.append(time.perf_counter() - t0)
         spectrum_ms[key] = pct(ts[50:], 50)
 
+    pour_ms, pour_p99 = _pour_pipeline_ms()
+
     vs_t, vs_t_max = {}, {}
     tr = make_tracker("physics", grid, geo)
     last = max(T_CHECKPOINTS) + 100
@@ -162,6 +213,8 @@ def _measure_here(n_updates: int, n_literal: int, seed: int) -> dict[str, Any]:
         "pipeline_by_tracker_p99_ms": pipe_p99,
         "pipeline_spectrum_ms": spectrum_ms["none"],
         "pipeline_adaptive_clutter_ms": spectrum_ms["adaptive"],
+        "pipeline_pour_ms": pour_ms,
+        "pipeline_pour_p99_ms": pour_p99,
         "tracker_ms_vs_T": vs_t,
         "tracker_ms_vs_T_max": vs_t_max,
         "tracker_commit_ms": commit_ms,
@@ -213,6 +266,10 @@ def format_report(res: dict[str, Any]) -> str:
     lines.append(
         f"  physics on the spectrum (--measure none) {res['pipeline_spectrum_ms']:.4f} ms median, with the "
         f"adaptive clutter filter {res['pipeline_adaptive_clutter_ms']:.4f} ms"
+    )
+    lines.append(
+        f"  physics (default) on a pour of the independent synthesizer (interferer crossing the surface) "
+        f"{res['pipeline_pour_ms']:.4f} / {res['pipeline_pour_p99_ms']:.4f}"
     )
     return "\n".join(lines)
 

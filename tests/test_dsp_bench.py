@@ -14,3 +14,12 @@ def test_latency_dsp_keys():
     assert res["max_rel_err"] <= 1e-4
     assert len(res["crb_table"]) == 14
     assert "std/CRB" in format_report(res)
+
+
+def test_latency_track_pour_frames_are_timed():
+    """``pipeline_pour_ms``: the default pipeline is timed on every frame of an independent-synthesizer pour
+    (median and p99 finite and ordered; no timing bound is asserted)."""
+    from benchmarks.latency_track import _pour_pipeline_ms
+
+    median_ms, p99_ms = _pour_pipeline_ms()
+    assert 0.0 < median_ms <= p99_ms < 1e4
