@@ -64,7 +64,7 @@ def _run_one(args: tuple[str, str, dict]) -> tuple[str, dict, dict]:
     name, root, options = args
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from radareye.dsp.types import MountGeometry
-    from radareye.io.registry import load_source_class
+    from radareye.io.replay import ReplaySource
     from radareye.pipeline import Pipeline
     from tests import independent_synth as synth
     from tests.test_acceptance_accuracy import CFG_TEXT
@@ -74,16 +74,7 @@ def _run_one(args: tuple[str, str, dict]) -> tuple[str, dict, dict]:
     if not (d / "truth.csv").exists():
         level, pouring = build()
         synth.write_capture(d, CFG_TEXT, level, pouring, scene, seed=zlib.crc32(name.encode()))
-    ns = argparse.Namespace(
-        adc=str(d / "capture.bin"),
-        cfg=str(d / "capture.cfg"),
-        iq_order=None,
-        layout=None,
-        packet_headers=False,
-        adc_bits=None,
-        device=None,
-    )
-    src = load_source_class("replay").from_args(ns)
+    src = ReplaySource(d / "capture.bin", d / "capture.cfg")
     geo = MountGeometry(radar_height_m=scene.radar_height_m, container_radius_m=scene.container_radius_m)
     pipe = Pipeline(src.config, geo, **options)
     levels = np.array([pipe.process(f).level_cm for f in src])

@@ -68,7 +68,6 @@ def _pour_pipeline_ms() -> tuple[float, float]:
     independent synthesizer (``tests/independent_synth.py``: 0 -> 7 cm in 3.5 s, a 0 dB interferer at 14 deg
     crossing the surface's range, stream, roughness; 290 frames): the frames the stage works hardest on, where
     the single clean echo of :func:`_frames` is its easiest case."""
-    import argparse
     import tempfile
     import time
     from pathlib import Path
@@ -76,7 +75,7 @@ def _pour_pipeline_ms() -> tuple[float, float]:
     import numpy as np
 
     from radareye.dsp.types import MountGeometry
-    from radareye.io.registry import load_source_class
+    from radareye.io.replay import ReplaySource
     from radareye.pipeline import Pipeline
     from tests import independent_synth as synth
 
@@ -86,16 +85,7 @@ def _pour_pipeline_ms() -> tuple[float, float]:
         level, pouring = synth.static_then_fill(15, 175, 100, 0.0, 7.0)
         scene = synth.Scene(interferer_db=0.0)
         synth.write_capture(Path(tmp), cfg_text, level, pouring, scene, seed=14)
-        ns = argparse.Namespace(
-            adc=str(Path(tmp) / "capture.bin"),
-            cfg=str(Path(tmp) / "capture.cfg"),
-            iq_order=None,
-            layout=None,
-            packet_headers=False,
-            adc_bits=None,
-            device=None,
-        )
-        src = load_source_class("replay").from_args(ns)
+        src = ReplaySource(Path(tmp) / "capture.bin", Path(tmp) / "capture.cfg")
         frames = list(src)
         src.close()
     pipe = Pipeline(
