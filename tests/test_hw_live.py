@@ -356,3 +356,23 @@ def test_tlv_source_streams_range_profiles(cfg):
     level_cm, r = range_only_level_cm(frames[0], radar_height_m=3.0, min_range_m=1.0, max_range_m=2.9)
     assert r == pytest.approx(vertex * spacing, rel=1e-12)
     assert level_cm == pytest.approx((3.0 - vertex * spacing) * 100, rel=1e-12)
+
+
+def test_ctrl_c_inside_a_frame_write_is_raised_after_it():
+    """record()'s frame write is atomic with respect to Ctrl-C: a SIGINT delivered inside the block lets the
+    block finish (row, data and count agree) and is raised as KeyboardInterrupt right after it; the previous
+    handler is back afterwards."""
+    import os
+    import signal
+
+    from radareye.hw.record import _ctrl_c_after
+
+    before = signal.getsignal(signal.SIGINT)
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with _ctrl_c_after():
+            os.kill(os.getpid(), signal.SIGINT)
+            done.append("row")
+            done.append("data")
+    assert done == ["row", "data"]
+    assert signal.getsignal(signal.SIGINT) is before

@@ -10,8 +10,11 @@ flushed frame by frame, so a crash or an unplugged cable leaves a replayable cap
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,15 +91,17 @@ def record(
 
         def write(f: AssembledFrame) -> None:
             # The row first: if the run dies in between, a row without data is harmless to a replay, data
-            # without its row would lose the frame's loss flag.
-            fcsv.write(f"{f.index},{f.host_time_s:.6f},{f.lost_bytes}\n")
-            fcsv.flush()
-            fbin.write(f.data)
-            fbin.flush()
-            summary.frames += 1
-            summary.bytes_written += len(f.data)
-            summary.lost_bytes += f.lost_bytes
-            summary.frames_with_loss += f.lost_bytes > 0
+            # without its row would lose the frame's loss flag. A Ctrl-C waits until the frame is written
+            # (_ctrl_c_after), so the row, the data and the summary never disagree.
+            with _ctrl_c_after():
+                fcsv.write(f"{f.index},{f.host_time_s:.6f},{f.lost_bytes}\n")
+                fcsv.flush()
+                fbin.write(f.data)
+                fbin.flush()
+                summary.frames += 1
+                summary.bytes_written += len(f.data)
+                summary.lost_bytes += f.lost_bytes
+                summary.frames_with_loss += f.lost_bytes > 0
 
         def keep_rest() -> None:
             """Whole frames held in the reorder window, then the bytes of an incomplete last frame."""
@@ -138,6 +143,27 @@ def record(
             summary.rcvbuf_requested = session.dca.rcvbuf_requested
             summary.rcvbuf_granted = session.dca.rcvbuf_granted
     return summary
+
+
+@contextmanager
+def _ctrl_c_after() -> Iterator[None]:
+    """A SIGINT (Ctrl-C) that arrives inside the block is raised as KeyboardInterrupt when the block ends, not
+    in its middle. Only in the main thread (the only one Python delivers signals to); elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[object] = []
+
+    def defer(signum: int, frame: object) -> None:
+        pending.append(frame)
+
+    previous = signal.signal(signal.SIGINT, defer)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if pending:
+        raise KeyboardInterrupt
 
 
 def _write_tail(session: Iwr6843Session, fbin: object, summary: RecordSummary) -> None:
