@@ -1009,10 +1009,11 @@ class EspritStage(MeasureStage):
         return fit1, keep1, cost1
 
     def _holds_ring(self, prior_range_m: float | None) -> bool:
-        """Whether H1 holds the pre-pour surface's edge ring (see ``ring_hold_m``)."""
-        if self._ring_idx < 0 or prior_range_m is None or self.static is None:
-            return False
-        return abs(float(prior_range_m) - float(self.static.surface_range_m)) <= self.ring_hold_m
+        """Whether H1 holds the pre-pour surface's edge ring (see ``ring_hold_m``): while the ring is still in the
+        static model and a prior is given. :meth:`measure` has already dropped the ring
+        (:meth:`_drop_surface_ring`) when this frame's prior lies farther than ``ring_hold_m`` from the
+        learned surface."""
+        return self._ring_idx >= 0 and prior_range_m is not None and math.isfinite(prior_range_m)
 
     def _release_set(self, fit: tuple, omega0: np.ndarray) -> np.ndarray:
         """bool [Q]: the static echoes H1t releases: those within ``merge_bins`` of a free pole of H0 (its
