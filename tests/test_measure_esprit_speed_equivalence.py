@@ -1,14 +1,15 @@
 """The fast paths of the ESPRIT stage against their slow literal forms (no timing here: see
 benchmarks/esprit_profile.py for the speed, measured side by side).
 
-- ``EspritStage._fit`` (fixed columns eliminated once, reduced [M, n_basis, P] steps) against
-  ``EspritStage._fit_reference`` (the whole [M, n_basis + Q, Q + P] system every step), on random poles with
-  and without fixed clutter columns and priors;
+- ``EspritStage._fit`` (fixed columns eliminated once, reduced [M, n_basis, P] steps), both its forms (the
+  compiled kernel of :mod:`radareye.measure._jit` and ``_fit_numpy``), against ``EspritStage._fit_reference``
+  (the whole [M, n_basis + Q, Q + P] system every step), on random poles with and without fixed clutter
+  columns and priors;
 - ``EspritStage._column_rows`` against ``_columns`` (same values, rows instead of columns);
-- ``esprit_poles`` (prefix-sum MDL on LAPACK's ascending eigenvalues, ``zgeev``) against a literal copy of
-  the textbook steps (sorted MDL, ``numpy.linalg.eigvals``);
-- a whole stage (``measure`` over a pour with a static model, H0 / H1 / warm starts) against the same stage
-  running the literal fit and the literal ESPRIT.
+- ``esprit_poles`` (prefix-sum MDL on LAPACK's ascending eigenvalues, ``zgeev``), compiled and in numpy,
+  against a literal copy of the textbook steps (sorted MDL, ``numpy.linalg.eigvals``);
+- a whole stage (``measure`` over a pour with a static model, H0 / H1 / warm starts), compiled and in numpy,
+  against the same stage running the literal fit and the literal ESPRIT.
 - the sticky hypothesis (fewer fits) against the truth of a scene whose static echo vanishes and returns,
   and against the stage that fits both hypotheses.
 """
@@ -23,11 +24,18 @@ import pytest
 from radareye.config import default_config
 from radareye.dsp.beamform import Beamformer, make_grid
 from radareye.dsp.types import Spectrum
+from radareye.measure import _jit
 from radareye.measure import esprit as esprit_mod
 from radareye.measure.esprit import EspritStage, _mdl_order_ascending, esprit_poles, mdl_order
 from tests.signals import add_noise, echo_sum
 
 C = 299_792_458.0
+#: both forms of the fast paths: the compiled kernels (skipped only where numba is missing or RADAREYE_JIT=0)
+#: and numpy
+JIT = [
+    pytest.param(True, marks=pytest.mark.skipif(_jit.kernels() is None, reason="numba kernels unavailable")),
+    False,
+]
 CFG = default_config()
 GRID = make_grid((-0.4, 0.4), (0.20, 0.42), 16, 64)
 BF = Beamformer(CFG, GRID)
@@ -72,7 +80,8 @@ def test_mdl_prefix_sums_equal_the_sorted_form() -> None:
         assert _mdl_order_ascending(lam, n_snap, cap) == mdl_order(lam[rng.permutation(n_l)], n_snap, cap)
 
 
-def test_esprit_poles_equal_the_literal_steps() -> None:
+@pytest.mark.parametrize("jit", JIT)
+def test_esprit_poles_equal_the_literal_steps(jit: bool) -> None:
     """Random multi-channel exponentials: same order, same poles (to 1e-9) as the literal form."""
     rng = np.random.default_rng(4)
     for _ in range(60):
@@ -86,14 +95,47 @@ def test_esprit_poles_equal_the_literal_steps() -> None:
         y = amps @ (z[:, None] ** np.arange(n)) + 0.02 * (
             rng.standard_normal((4, n)) + 1j * rng.standard_normal((4, n))
         )
-        fast = np.sort_complex(esprit_poles(y, None, 5))
+        fast = np.sort_complex(esprit_poles(y, None, 5, jit=jit))
+        if n_p == 2:  # a given order too (not MDL's)
+            np.testing.assert_allclose(
+                np.sort_complex(esprit_poles(y, 2, 5, jit=jit)),
+                np.sort_complex(esprit_poles(y, 2, 5, jit=False)),
+                rtol=0,
+                atol=1e-9,
+            )
         slow = np.sort_complex(_esprit_poles_literal(y, 5))
         assert fast.shape == slow.shape and fast.size >= n_p
         np.testing.assert_allclose(fast, slow, rtol=0, atol=1e-9)
 
 
-def _stage() -> EspritStage:
-    return EspritStage(CFG, GRID)
+def _stage(jit: bool | None = None) -> EspritStage:
+    return EspritStage(CFG, GRID, jit=jit)
+
+
+@pytest.mark.skipif(_jit.kernels() is None, reason="numba kernels unavailable")
+def test_compiled_initial_poles_equal_the_numpy_ones() -> None:
+    """``_initial_poles`` (ESPRIT, poles to the band, in-band selection, sorting, merging of neighbours): the
+    compiled kernel returns the numpy form's poles, on random echoes inside and outside the band and with
+    close pairs that the merge joins."""
+    fast, slow = _stage(True), _stage(False)
+    rng = np.random.default_rng(21)
+    lo, hi = fast.range_window
+    n_merged = 0
+    for _ in range(40):
+        n_e = int(rng.integers(1, 5))
+        r = rng.uniform(lo - 2 * fast.bin_m, hi + 2 * fast.bin_m, n_e)
+        if rng.uniform() < 0.5:  # a pair closer than min_sep_bins: merged by both
+            r = np.append(r, r[0] + 0.04 * fast.bin_m)
+        echoes = [(float(x), complex(rng.uniform(0.5, 2.0)), float(rng.uniform(-0.3, 0.3))) for x in r]
+        x = _signal(echoes, 0.02 * math.sqrt(CFG.num_samples), rng).astype(np.complex64)
+        y = (x @ fast._proj64).astype(np.complex128)[:, : fast.n_dec]
+        for sep in (None, 0.3):
+            a = fast._initial_poles(y, 4, sep_bins=sep)
+            b = slow._initial_poles(y, 4, sep_bins=sep)
+            assert a.shape == b.shape
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+            n_merged += int(esprit_poles(y, None, 4, jit=False).size > b.size)
+    assert n_merged > 0  # merging (or the band's selection) happened: both paths covered
 
 
 def test_column_rows_are_the_columns_as_rows() -> None:
@@ -108,12 +150,14 @@ def test_column_rows_are_the_columns_as_rows() -> None:
     np.testing.assert_allclose(rows[:, 1::2], dv.transpose(0, 2, 1), rtol=1e-12, atol=1e-12 * np.abs(dv).max())
 
 
+@pytest.mark.parametrize("jit", JIT)
 @pytest.mark.parametrize("n_fixed", [0, 1, 3, 5])
 @pytest.mark.parametrize("prior", ["held", "released", "mixed"])
-def test_fast_fit_equals_the_literal_fit(n_fixed: int, prior: str) -> None:
+def test_fast_fit_equals_the_literal_fit(n_fixed: int, prior: str, jit: bool) -> None:
     """Random echoes (at least 0.6 bin from each other), random starts
     within 0.3 bin: the reduced fit returns the literal fit's poles, angles, amplitudes, noise and misfit."""
-    st = _stage()
+    st = _stage(jit)
+    assert (st._kern is not None) == jit
     rng = np.random.default_rng(10 + n_fixed + 100 * len(prior))
     lo, hi = st.range_window
     n_checked = 0
@@ -179,12 +223,15 @@ def _run(stage: EspritStage, pre: list[Spectrum], frames: list[Spectrum], priors
     return [stage.measure(s, p) for s, p in zip(frames, priors, strict=True)]
 
 
+@pytest.mark.parametrize("jit", JIT)
 @pytest.mark.parametrize("warm_needs_fit", [False, True])
-def test_stage_equals_the_stage_with_the_literal_fit(monkeypatch: pytest.MonkeyPatch, warm_needs_fit: bool) -> None:
+def test_stage_equals_the_stage_with_the_literal_fit(
+    monkeypatch: pytest.MonkeyPatch, warm_needs_fit: bool, jit: bool
+) -> None:
     """A pour over learned clutter, frame by frame: the same candidates (ranges to 1e-7 m, labels, amplitudes
     to 1e-6) from the fast stage as from the same stage with the literal fit and the literal ESPRIT."""
     pre, frames, priors = _pour_frames(np.random.default_rng(7))
-    fast_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
+    fast_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit, jit=jit)
     released = []
     inner = fast_stage._fit_h1
 
@@ -195,9 +242,11 @@ def test_stage_equals_the_stage_with_the_literal_fit(monkeypatch: pytest.MonkeyP
     fast_stage._fit_h1 = counting_h1  # type: ignore[method-assign]
     fast = _run(fast_stage, pre, frames, priors)
     assert any(released)  # H1 (the static amplitudes released) was fitted
-    slow_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit)
+    slow_stage = EspritStage(CFG, GRID, warm_needs_fit=warm_needs_fit, jit=False)
     slow_stage._fit = slow_stage._fit_reference  # type: ignore[method-assign]
-    monkeypatch.setattr(esprit_mod, "esprit_poles", lambda y, order, max_order: _esprit_poles_literal(y, max_order))
+    monkeypatch.setattr(
+        esprit_mod, "esprit_poles", lambda y, order, max_order, **_: _esprit_poles_literal(y, max_order)
+    )
     slow = _run(slow_stage, pre, frames, priors)
     labels = set()
     for a, b in zip(fast, slow, strict=True):

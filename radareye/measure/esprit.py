@@ -112,6 +112,7 @@ import numpy as np
 from radareye.config import RadarConfig
 from radareye.constants import C_M_PER_S
 from radareye.dsp.types import AoaTofGrid, MountGeometry, Spectrum
+from radareye.measure import _jit
 from radareye.measure.base import Candidate, MeasureError, MeasureStage, StaticModel, check_r
 
 
@@ -204,7 +205,9 @@ def _hankel_index(n_rows: int, n_cols: int) -> np.ndarray:
     return np.arange(n_rows)[:, None] + np.arange(n_cols)[None, :]
 
 
-def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | None = None) -> np.ndarray:
+def esprit_poles(
+    y: np.ndarray, order: int | None, max_order: int, rows: int | None = None, jit: bool | None = None
+) -> np.ndarray:
     """Poles of a sum of exponentials observed on several channels, by least-squares ESPRIT.
 
     Args:
@@ -212,15 +215,24 @@ def esprit_poles(y: np.ndarray, order: int | None, max_order: int, rows: int | N
         order: number of poles, or None to choose it by :func:`mdl_order` (at most ``max_order``).
         max_order: cap on the order.
         rows: Hankel rows L (default N // 2).
+        jit: the compiled kernel (:mod:`radareye.measure._jit`, the same steps) when True, the numpy steps
+            below when False; None: the kernel when numba is available.
     Returns:
         complex128 [P] poles (not forced onto the unit circle).
     """
-    y = np.asarray(y, dtype=np.complex128)
+    y = np.ascontiguousarray(y, dtype=np.complex128)
+    if y.ndim != 2:
+        raise MeasureError(f"esprit_poles: y must be [channels, samples], got shape {y.shape}")
     n_ch, n = y.shape
     n_rows = n // 2 if rows is None else int(rows)
     n_cols = n - n_rows + 1
     if n_rows < 2 or n_cols < 1:
         raise MeasureError(f"esprit_poles: {n} samples are too few for a Hankel matrix of {n_rows} rows")
+    kern = _jit.kernels() if jit is not False else None
+    if jit and kern is None:
+        raise MeasureError("esprit_poles: jit=True needs numba (pip install numba), and RADAREYE_JIT not 0")
+    if kern is not None:
+        return kern.esprit(y, -1 if order is None else int(order), int(max_order), n_rows)
     # [L, channels * cols]: channels as snapshots
     h = y[:, _hankel_index(n_rows, n_cols)].transpose(1, 0, 2).reshape(n_rows, -1)
     cov = h @ h.conj().T
@@ -336,6 +348,11 @@ class EspritStage(MeasureStage):
             free fit of an empty container leaves 70-200 times the noise, that of a 1.5 cm fill (its surface
             1.4 cm from the bottom, which the pair took with a threshold of 3) about 3 times.
         spacing_m: element spacing d [m] (default lambda/2 at the centre frequency, as the beamformer).
+        jit: the compiled fit and ESPRIT (:mod:`radareye.measure._jit`: the same steps as the numpy forms,
+            results equal to rounding, several times faster per frame) when True (an error without numba),
+            the numpy forms when False; None (default): compiled when numba can be imported and the
+            environment does not set ``RADAREYE_JIT=0``. The kernels are compiled (or loaded from numba's disk
+            cache) when the stage is built, not on its first frame.
     """
 
     def __init__(
@@ -372,6 +389,7 @@ class EspritStage(MeasureStage):
         bottom_bins: float = 0.35,
         bottom_chi2: float = 10.0,
         spacing_m: float | None = None,
+        jit: bool | None = None,
     ) -> None:
         super().__init__(cfg, grid, geometry, range_window_m)
         from scipy.signal import firwin
@@ -406,6 +424,11 @@ class EspritStage(MeasureStage):
         self.bottom_bins = float(bottom_bins)
         self.bottom_chi2 = float(bottom_chi2)
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
+        self._kern = _jit.kernels() if jit is not False else None
+        if jit and self._kern is None:
+            raise MeasureError("EspritStage: jit=True needs numba (pip install numba), and RADAREYE_JIT not 0")
+        if self._kern is not None:
+            _jit.warm_up()
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
         if self.max_order < 1:
@@ -421,6 +444,7 @@ class EspritStage(MeasureStage):
         self.bin_omega = 2.0 * math.pi / n_k
         self._kappa = self.beta * self.spacing_m / 2.0  # pole shift per antenna per unit sin(angle)
         self._m_kappa = (self._m_c * self._kappa)[:, None]  # [M, 1]
+        self._m_kappa_flat = np.ascontiguousarray(self._m_kappa[:, 0])
         lo, hi = self.range_window
         self.omega_c = self.beta * 0.5 * (lo + hi)
         half_bins = 0.5 * (hi - lo) / self.bin_m + float(guard_bins)
@@ -459,6 +483,12 @@ class EspritStage(MeasureStage):
         tapers = dpss(n_k, nw, n_basis)  # [n_basis, K], orthonormal rows
         self._basis_c = np.ascontiguousarray((tapers * np.conj(mix)[None, :]).conj().T)  # [K, n_basis]
         self.n_basis = n_basis
+        # the compiled fit's fixed-basis arguments without fixed echoes (unused there: Q = 0)
+        self._no_fixed = (
+            np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128),
+            np.zeros((self.n_rx, n_basis, n_basis), dtype=np.complex128),
+            np.zeros((self.n_rx, n_basis, 0), dtype=np.complex128),
+        )
         # one product gives both branches
         self._proj = np.ascontiguousarray(np.concatenate([self._fdec, self._basis_c], axis=1))
         self._proj64 = self._proj.astype(np.complex64)
@@ -701,7 +731,7 @@ class EspritStage(MeasureStage):
         k_t = np.ascontiguousarray(
             (np.linalg.inv(r[:, :q]) @ qmat[:, :, :q].conj().transpose(0, 2, 1)).transpose(0, 2, 1)
         )
-        out = (a_q, np.ascontiguousarray(n_c[:, :nb]), n_c, k_t)
+        out = (np.ascontiguousarray(a_q), np.ascontiguousarray(n_c[:, :nb]), n_c, k_t)
         if len(self._fixed_cache) >= 8:
             self._fixed_cache.clear()
         self._fixed_cache[key] = out
@@ -718,7 +748,56 @@ class EspritStage(MeasureStage):
         prior_w: np.ndarray,
         noise_var: float | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes).
+        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes): the
+        compiled kernel (:func:`radareye.measure._jit.fit_core`) when the stage has it, else
+        :meth:`_fit_numpy`; the same steps, results equal to rounding. Args / Returns: as
+        :meth:`_fit_reference`; also sets ``self._last_cost``."""
+        kern = self._kern
+        if kern is None:
+            return self._fit_numpy(yb, omega_free, omega_fix, sin_fix, prior_mean, prior_w, noise_var)
+        q = omega_fix.shape[0]
+        p = omega_free.shape[0]
+        n_m = self.n_rx
+        if q:
+            a_q, _, n_c, k_t = self._fixed_basis(omega_fix, sin_fix, prior_w)
+        else:
+            a_q, n_c, k_t = self._no_fixed
+        status, om, sp, c, c_q, nv, om_std, cost = kern.fit(
+            np.ascontiguousarray(yb, dtype=np.complex128),
+            np.ascontiguousarray(prior_mean, dtype=np.complex128).reshape(q, n_m),
+            np.ascontiguousarray(prior_w, dtype=np.float64).reshape(q),
+            n_c,
+            k_t,
+            a_q,
+            np.ascontiguousarray(omega_free, dtype=np.float64),
+            self._tab_vd_poly,
+            self._tab_w0,
+            self._tab_ih,
+            self._tab_n - 1.000001,
+            self._m_kappa_flat,
+            self.n_iter,
+            0.5 * self.bin_omega,
+            1e-3 * self.bin_omega,
+            self._sin_per_step,
+            math.nan if noise_var is None else float(noise_var),
+            max(yb.size - (q + p) * n_m - p, 1),
+        )
+        if status:  # an amplitude system not numerically positive definite: the literal form decides
+            return self._fit_reference(yb, omega_free, omega_fix, sin_fix, prior_mean, prior_w, noise_var)
+        self._last_cost = cost
+        return om, sp, c.T, c_q.T, nv, om_std
+
+    def _fit_numpy(
+        self,
+        yb: np.ndarray,
+        omega_free: np.ndarray,
+        omega_fix: np.ndarray,
+        sin_fix: np.ndarray,
+        prior_mean: np.ndarray,
+        prior_w: np.ndarray,
+        noise_var: float | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+        """Variable-projection Gauss-Newton on the free poles with fixed poles (regularized amplitudes), numpy.
 
         The same iteration as :meth:`_fit_reference` (same steps, step halving, stopping rules, results to
         rounding), computed in the complement of the fixed columns (:meth:`_fixed_basis`): per step only
@@ -842,7 +921,15 @@ class EspritStage(MeasureStage):
     ) -> np.ndarray:
         """ESPRIT poles [rad/sample] within ``guard_bins`` of the window from the decimated samples y [M, n_dec],
         neighbours closer than ``sep_bins`` (default ``min_sep_bins``) merged."""
-        z = esprit_poles(y, None, max_order)
+        if self._kern is not None:
+            lo, hi = self.range_window
+            g = guard_bins * self.bin_m
+            gap = (self.min_sep_bins if sep_bins is None else sep_bins) * self.bin_omega
+            y = np.ascontiguousarray(y, dtype=np.complex128)
+            return self._kern.initial(
+                y, int(max_order), y.shape[1] // 2, self.omega_c, self.decimation, self.beta, lo - g, hi + g, gap
+            )
+        z = esprit_poles(y, None, max_order, jit=False)
         omega = self.omega_c + np.angle(z) / self.decimation
         return self._merge(np.sort(omega[self._in_band(omega, guard_bins)]), sep_bins)
 
