@@ -33,6 +33,7 @@ multiply-adds instead of n_angle * n_range * M * K.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Protocol
 
@@ -259,7 +260,7 @@ class Beamformer:
         r_raw = self.combine(adc)
         r = r_raw if self.clutter is None else np.asarray(self.clutter.update(r_raw), dtype=np.complex64)
         return Spectrum(
-            power=self.power(r),
+            power=functools.partial(self.power, r),  # computed when first read
             grid=self.grid,
             r=r,
             frame_index=int(frame_index),

@@ -32,12 +32,36 @@ class AoaTofGrid:
         return float(self.ranges_m[1] - self.ranges_m[0]) if self.ranges_m.shape[0] > 1 else math.nan
 
 
+class _LazyArray:
+    """Data descriptor of a dataclass field that may be given as a zero-argument callable: the callable is
+    called on first read and its array kept (a frozen dataclass's ``__init__`` sets fields through
+    ``object.__setattr__``, which a data descriptor intercepts; reading the field from the class raises
+    AttributeError, so the field has no default)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._slot = "_lazy_" + name
+
+    def __get__(self, obj: object, owner: type | None = None) -> np.ndarray:
+        if obj is None:
+            raise AttributeError(self._slot)
+        v = obj.__dict__[self._slot]
+        if callable(v):
+            v = v()
+            obj.__dict__[self._slot] = v
+        return v
+
+    def __set__(self, obj: object, value: object) -> None:
+        obj.__dict__[self._slot] = value
+
+
 @dataclass(frozen=True, eq=False)
 class Spectrum:
     """One frame's AoA-ToF spectrum and the data it came from.
 
     Attributes:
-        power: float32 [n_angle, n_range], the paper's P(i, j) = |a_ij^H r| (magnitude, not squared).
+        power: float32 [n_angle, n_range], the paper's P(i, j) = |a_ij^H r| (magnitude, not squared). May be
+            given as a zero-argument callable that returns it: it is then computed on first read (the
+            beamformer does so; the model-based path reads ``r`` and seldom the spectrum).
         grid: the grid of ``power``.
         r: complex64 [rx, samples], the received vector the spectrum was formed from: chirps of the
             frame combined coherently, clutter suppression applied (ADC counts).
@@ -49,7 +73,7 @@ class Spectrum:
             (``refine="disc"``) fit this rather than the filtered ``r``.
     """
 
-    power: np.ndarray
+    power: np.ndarray = _LazyArray()  # type: ignore[assignment]
     grid: AoaTofGrid
     r: np.ndarray
     frame_index: int = 0
