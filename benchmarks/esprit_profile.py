@@ -4,17 +4,19 @@
 A capture directory holds capture.bin / capture.cfg (``radareye simulate`` writes one, with scene.json for
 the mount; without scene.json the mount is ``--radar-height`` / ``--container-radius``). For each capture the
 whole pipeline (raw ADC frame -> level, ``Pipeline(cfg, geometry, tracker="physics", measure="esprit")``) runs
-``--rounds`` times in each of two configurations, interleaved:
+``--rounds`` times in each of three configurations, interleaved:
 
-- ``fast``: the stage as registered;
-- ``literal``: the same stage with ``EspritStage._fit_reference`` (the whole [M, n_basis + Q, Q + P] system
+- ``fast``: the stage as registered (the compiled kernels of :mod:`radareye.measure._jit` where numba is
+  available);
+- ``numpy``: the same stage with ``jit=False`` (the numpy forms of the same steps);
+- ``literal``: the numpy stage with ``EspritStage._fit_reference`` (the whole [M, n_basis + Q, Q + P] system
   solved every Gauss-Newton step) in place of ``_fit`` and ``warm_needs_fit=False`` (a warm start tried
   after every frame).
 
 Printed: the stage's ``measure`` and the whole pipeline's latency per frame (median, p99 [ms]) of each, the
-ESPRIT starts and fits per frame (the stage's work: H0 and H1, warm starts and the sticky hypothesis), their
-ratio, how many frames' levels differ by more than 1e-3 cm, and the two fits replayed on the same recorded
-calls (us per fit, min of 3 rounds). ``--profile`` adds a cProfile listing of ``measure`` (fast). One core:
+ESPRIT starts and fits per frame (the stage's work: H0 and H1, warm starts and the sticky hypothesis), the
+stage's ratios, how many frames' levels differ by more than 1e-3 cm, and the three fits replayed on the same
+recorded calls (us per fit, min of 3 rounds). ``--profile`` adds a cProfile listing of ``measure`` (fast). One core:
 BLAS threads are limited to 1 before numpy loads; the machine's load average is printed (shared machines
 vary in absolute time, ratios less).
 """
@@ -57,13 +59,16 @@ def _frames_and_geometry(d: Path, height_m: float, radius_m: float) -> tuple[Any
 
 
 def _run(
-    cfg: Any, frames: list, geo: Any, literal: bool, record: list | None = None, options: dict | None = None
+    cfg: Any, frames: list, geo: Any, mode: str, record: list | None = None, options: dict | None = None
 ) -> dict[str, np.ndarray]:
-    """One pass of the pipeline over the frames: levels [cm], stage and pipeline seconds per frame; ``options``:
-    stage options of both configurations."""
+    """One pass of the pipeline over the frames in configuration ``mode`` ("fast", "numpy" or "literal"):
+    levels [cm], stage and pipeline seconds per frame; ``options``: stage options of every configuration."""
     from radareye.pipeline import Pipeline
 
+    literal = mode == "literal"
     opts = dict(options or {})
+    if mode != "fast":
+        opts["jit"] = False
     if literal:
         opts["warm_needs_fit"] = False
     pipe = Pipeline(cfg, geo, tracker="physics", measure="esprit", measure_options=opts or None)
@@ -136,7 +141,7 @@ def _profile(cfg: Any, frames: list, geo: Any) -> None:
 
     esprit.EspritStage.measure = profiled
     try:
-        _run(cfg, frames, geo, False)
+        _run(cfg, frames, geo, "fast")
     finally:
         esprit.EspritStage.measure = orig
     pstats.Stats(prof).sort_stats("tottime").print_stats(15)
@@ -159,39 +164,45 @@ def main(argv: list[str] | None = None) -> int:
     print(f"load average {os.getloadavg()[0]:.2f}; times per frame [ms], one BLAS thread")
     for d in args.captures:
         cfg, frames, geo = _frames_and_geometry(d, args.radar_height, args.container_radius)
-        fast: list[dict] = []
-        lit: list[dict] = []
+        modes = ("literal", "numpy", "fast")
+        runs: dict[str, list[dict]] = {m: [] for m in modes}
         calls: list = []
         for k in range(args.rounds):
-            lit.append(_run(cfg, frames, geo, True, options=options))
-            fast.append(_run(cfg, frames, geo, False, calls if k == 0 else None, options=options))
-        cat = {n: {key: np.concatenate([r[key] for r in runs]) for key in ("stage", "pipe")} for n, runs in
-               (("fast", fast), ("literal", lit))}  # fmt: skip
-        dl = np.abs(fast[0]["levels"] - lit[0]["levels"])
-        dl[np.isnan(fast[0]["levels"]) & np.isnan(lit[0]["levels"])] = 0.0
+            for m in modes:
+                rec = calls if (k == 0 and m == "fast") else None
+                runs[m].append(_run(cfg, frames, geo, m, rec, options=options))
+        cat = {m: {key: np.concatenate([r[key] for r in runs[m]]) for key in ("stage", "pipe")} for m in modes}
         print(f"{d} ({len(frames)} frames)")
-        for n, runs in (("literal", lit), ("fast", fast)):
-            pf = runs[0]["per_frame"]
+        for m in modes:
+            pf = runs[m][0]["per_frame"]
             print(
-                f"  {n:<8} stage {_ms(cat[n]['stage'])} | pipeline {_ms(cat[n]['pipe'])} | per frame "
+                f"  {m:<8} stage {_ms(cat[m]['stage'])} | pipeline {_ms(cat[m]['pipe'])} | per frame "
                 f"{pf['esprit']:.2f} ESPRIT starts, {pf['fit']:.2f} fits"
             )
-        ratio = np.median(cat["literal"]["stage"]) / np.median(cat["fast"]["stage"])
+        med = {m: float(np.median(cat[m]["stage"])) for m in modes}
+        differ = []
+        for m in ("literal", "numpy"):
+            dl = np.abs(runs["fast"][0]["levels"] - runs[m][0]["levels"])
+            dl[np.isnan(runs["fast"][0]["levels"]) & np.isnan(runs[m][0]["levels"])] = 0.0
+            differ.append(f"{m} {int(np.sum(~(dl <= 1e-3)))}")
         print(
-            f"  stage median ratio literal / fast {ratio:.2f}; levels differ > 1e-3 cm on {int(np.sum(~(dl <= 1e-3)))}"
+            f"  stage median ratio literal / fast {med['literal'] / med['fast']:.2f}, numpy / fast "
+            f"{med['numpy'] / med['fast']:.2f}; frames whose level differs from fast's by > 1e-3 cm: "
+            + ", ".join(differ)
         )
-        stage = fast[0]["obj"]
-        best = {"_fit_reference": np.inf, "_fit": np.inf}
+        stage = runs["fast"][0]["obj"]
+        fits = {"literal": type(stage)._fit_reference, "numpy": type(stage)._fit_numpy, "fast": type(stage)._fit}
+        best = {m: np.inf for m in fits}
         for _ in range(3):
-            for name in best:
-                fn = getattr(type(stage), name)
+            for m, fn in fits.items():
                 t0 = time.perf_counter()
                 for a in calls:
                     fn(stage, *a)
-                best[name] = min(best[name], (time.perf_counter() - t0) / max(len(calls), 1))
+                best[m] = min(best[m], (time.perf_counter() - t0) / max(len(calls), 1))
         print(
-            f"  {len(calls)} recorded fits replayed: literal {1e6 * best['_fit_reference']:.0f} us, fast "
-            f"{1e6 * best['_fit']:.0f} us per fit (ratio {best['_fit_reference'] / best['_fit']:.2f})"
+            f"  {len(calls)} recorded fits replayed: literal {1e6 * best['literal']:.0f} us, numpy "
+            f"{1e6 * best['numpy']:.0f} us, fast {1e6 * best['fast']:.0f} us per fit (ratios to fast "
+            f"{best['literal'] / best['fast']:.2f}, {best['numpy'] / best['fast']:.2f})"
         )
         if args.profile:
             _profile(cfg, frames, geo)

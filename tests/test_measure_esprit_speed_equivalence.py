@@ -316,3 +316,33 @@ def test_sticky_hypothesis_switches_with_the_scene(seed: int) -> None:
         n_fits[ratio] = len(calls)
     assert h1_alone[0.0] == 0 and h1_alone[0.9] > 0
     assert n_fits[0.9] < n_fits[0.0]
+
+
+def test_numba_is_imported_only_by_a_stage_that_uses_it_and_radareye_jit_0_turns_it_off() -> None:
+    """numba (heavy, optional in spirit) loads lazily: not by importing the pipeline, nor by a stage built with
+    ``jit=False``; ``RADAREYE_JIT=0`` makes the default stage use the numpy forms; ``jit=True`` without the
+    kernels is a clear error naming the cause."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "import radareye.pipeline, radareye.measure.esprit as e\n"
+        "from radareye.config import default_config\n"
+        "assert 'numba' not in sys.modules, 'imported by the pipeline'\n"
+        "st = e.EspritStage(default_config(), range_window_m=(0.2, 0.4), jit=False)\n"
+        "assert st._kern is None and 'numba' not in sys.modules, 'imported by a jit=False stage'\n"
+        "st = e.EspritStage(default_config(), range_window_m=(0.2, 0.4))\n"
+        "print(st._kern is None, 'numba' in sys.modules)\n"
+        "try:\n"
+        "    e.EspritStage(default_config(), range_window_m=(0.2, 0.4), jit=True)\n"
+        "except e.MeasureError as err:\n"
+        "    print('error:', err)\n"
+    )
+    env = dict(os.environ, RADAREYE_JIT="0")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stdout + out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "True False"  # RADAREYE_JIT=0: the numpy forms, numba never imported
+    assert lines[1].startswith("error:") and "numba" in lines[1] and "RADAREYE_JIT" in lines[1]

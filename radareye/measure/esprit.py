@@ -89,15 +89,17 @@ ESPRIT found none within ``seed_bins`` (one frame's ESPRIT can merge two echoes 
 Cost per frame: one [M, K] x [K, ~40] product; per ESPRIT start (H0 unless warm, H1 whenever tried) one
 Hankel covariance and a [14, 14] Hermitian eigenproblem; per fit 2-3 Gauss-Newton steps on the reduced
 [M, n_basis, P] system (the fixed clutter columns and their prior rows eliminated once per static model: a
-QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with tabulated model columns and one
-block-diagonal Cholesky solve per step. Python call overhead on these small arrays dominates (a step is ~20
-numpy / LAPACK calls, ~40 us on one core). On the simulator's pours nearly every frame tries both H0 and H1 (a
-start pole near the static echo just behind the bottom, and a misfit above what the learned noise explains):
-~1.9 ESPRIT starts and ~2.1 fits per frame without the sticky hypothesis, ~1.5 and ~2.0 with it, ~0.8 ms per
-frame for the stage, the fits about half of it and the ESPRIT starts a quarter (a start ~50 us in isolation,
-half of it the eigenproblem: LAPACK call overhead, a real [14, 14] form would not be cheaper); a frame that H0
-explains from a warm start costs one fit and no ESPRIT (``python -m benchmarks.esprit_profile CAPTURE`` prints
-both, with the literal fit side by side).
+QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with tabulated model columns and one small
+Cholesky solve per antenna per step. On these tiny arrays the numpy forms spend most of their time in call
+overhead (a step is ~20 numpy / LAPACK calls, ~40 us on one core), so by default the fit and ESPRIT's start
+run as compiled kernels (:mod:`radareye.measure._jit`, numba; the same steps, LAPACK's factorizations, results
+equal to rounding; ``jit=False`` or ``RADAREYE_JIT=0`` for the numpy forms). On the simulator's pours H0 often
+looks wrong (a start pole near the static echo just behind the bottom, a misfit above what the learned noise
+explains), so H1 is tried on most frames: ~1.35 ESPRIT starts and ~1.85 fits per frame with the sticky
+hypothesis. Measured on one core (``python -m benchmarks.esprit_profile CAPTURE``, which prints the three
+forms side by side): a fit 21 us compiled, 153 us in numpy, 240 us literal; the stage 0.29 ms per frame
+compiled, 0.69 ms in numpy; the whole pipeline ~0.46 ms (0.89 ms with the numpy forms). The eigenproblem
+(~22 us in LAPACK's ``zheevd`` for [14, 14]) is now the largest single cost of an ESPRIT start.
 """
 
 from __future__ import annotations
