@@ -298,3 +298,35 @@ def test_edge_tails_at_the_container_window_edge() -> None:
         a, b = fast.update(s), lit.update(s)
         assert a.bin == b.bin == (0, j_surf)
     np.testing.assert_array_equal(fast.path(), lit.path())
+
+
+def _candidates_to_power_literal(
+    grid: AoaTofGrid, ranges_m: np.ndarray, angles_rad: np.ndarray, amps: np.ndarray, spread_m: float
+) -> np.ndarray:
+    """One candidate at a time: its triangular ridge along range in the nearest angle row, the maximum where
+    ridges meet; candidates with a non-finite field skipped."""
+    out = np.zeros(grid.shape)
+    for r, a, amp in zip(ranges_m, angles_rad, amps, strict=True):
+        if not (np.isfinite(r) and np.isfinite(a) and np.isfinite(amp)):
+            continue
+        i = min(range(grid.shape[0]), key=lambda k: abs(grid.angles_rad[k] - a))
+        for j in range(grid.shape[1]):
+            out[i, j] = max(out[i, j], amp * max(0.0, 1.0 - abs(grid.ranges_m[j] - r) / spread_m))
+    return out
+
+
+def test_candidates_to_power_equals_the_one_candidate_at_a_time_form() -> None:
+    from radareye.track.physics import candidates_to_power
+
+    grid = AoaTofGrid(np.linspace(-0.4, 0.4, 16), np.linspace(0.2, 0.42, 64))
+    rng = np.random.default_rng(8)
+    for n in (0, 1, 3, 9):
+        r = rng.uniform(0.18, 0.44, n)
+        a = rng.choice(grid.angles_rad, n) + rng.uniform(-0.02, 0.02, n)  # several in one row
+        amp = rng.uniform(0.0, 3.0, n)
+        if n >= 3:
+            r[1], amp[2] = np.nan, np.inf  # skipped
+        got = candidates_to_power(grid, r, a, amp, 0.0416)
+        np.testing.assert_array_equal(got, _candidates_to_power_literal(grid, r, a, amp, 0.0416))
+    with pytest.raises(ValueError, match="must be"):
+        candidates_to_power(grid, np.zeros(2), np.zeros(3), np.zeros(2), 0.04)

@@ -326,6 +326,23 @@ def _mdl_ascending(lam_asc: np.ndarray, n_snapshots: int, max_order: int) -> int
     return best_p
 
 
+def _unitary_real(n: int) -> np.ndarray:
+    """The sparse unitary T [n, n] with T^H R T real for every centro-Hermitian R (J conj(R) J = R):
+    [[I, jI], [J, -jJ]] / sqrt(2) for even n, with a middle row and column (0 .. sqrt(2) .. 0) / sqrt(2) for
+    odd n (Lee 1980; Haardt & Nossek 1995, unitary ESPRIT)."""
+    h = n // 2
+    t = np.zeros((n, n), dtype=np.complex128)
+    a = 1.0 / math.sqrt(2.0)
+    for i in range(h):
+        t[i, i] = a
+        t[i, n - h + i] = 1j * a
+        t[n - 1 - i, i] = a
+        t[n - 1 - i, n - h + i] = -1j * a
+    if n % 2:
+        t[h, h] = 1.0
+    return t
+
+
 def esprit_core(y: np.ndarray, order: int, max_order: int, n_rows: int) -> np.ndarray:
     """``esprit.esprit_poles`` (see there): complex y [channels, N], ``order`` < 0 for MDL; complex128 [P]."""
     n_ch, n = y.shape
@@ -336,15 +353,20 @@ def esprit_core(y: np.ndarray, order: int, max_order: int, n_rows: int) -> np.nd
             for j in range(n_cols):
                 h[i, c * n_cols + j] = y[c, i + j]
     cov = h @ np.conj(h).T
-    fb = cov + np.conj(cov[::-1, ::-1])  # forward-backward average
-    lam, vec = np.linalg.eigh(fb)  # ascending
+    fb = cov + np.conj(cov[::-1, ::-1])  # forward-backward average: centro-Hermitian (J conj(fb) J = fb)
+    # so T^H fb T is real symmetric for the sparse unitary T below (as in unitary ESPRIT): the same eigenvalues
+    # and, mapped back by T, the same eigenvectors, from a real eigenproblem (LAPACK dsyevd, ~1.5x faster than
+    # zheevd at this size)
+    t = _unitary_real(n_rows)
+    lam, vec_r = np.linalg.eigh((np.conj(t).T @ (fb @ t)).real.copy())  # ascending
     cap = min(max_order, n_rows - 1)
     p = _mdl_ascending(lam, 2 * h.shape[1], cap) if order < 0 else min(order, cap)
     if p == 0:
         return np.zeros(0, dtype=np.complex128)
-    us = np.zeros((n_rows, p), dtype=np.complex128)
+    top = np.zeros((n_rows, p), dtype=np.complex128)
     for k in range(p):
-        us[:, k] = vec[:, n_rows - 1 - k]
+        top[:, k] = vec_r[:, n_rows - 1 - k]
+    us = t @ top  # the signal subspace's eigenvectors of fb
     u1 = np.ascontiguousarray(us[:-1])
     u1h = np.conj(u1).T.copy()
     gram = u1h @ u1
@@ -413,7 +435,7 @@ def kernels() -> SimpleNamespace | None:
     glob = globals()
     # the helpers are called from compiled code: compiled first and bound in this module's namespace, which
     # numba reads when it compiles the callers
-    for name in ("_sin_phi", "_solve_pd", "_mdl_ascending"):
+    for name in ("_sin_phi", "_solve_pd", "_mdl_ascending", "_unitary_real"):
         glob[name] = jit(glob[name])
     glob["esprit_core"] = jit(esprit_core)
     return SimpleNamespace(fit=jit(fit_core), esprit=glob["esprit_core"], initial=jit(initial_core))

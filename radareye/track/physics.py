@@ -310,14 +310,24 @@ def candidates_to_power(
         float64 [n_angle, n_range].
     """
     out = np.zeros(grid.shape)
+    r = np.atleast_1d(np.asarray(ranges_m, dtype=np.float64))
+    a = np.atleast_1d(np.asarray(angles_rad, dtype=np.float64))
+    amp = np.atleast_1d(np.asarray(amplitudes, dtype=np.float64))
+    if not r.shape == a.shape == amp.shape or r.ndim != 1:
+        raise ValueError(
+            f"candidates_to_power: ranges, angles and amplitudes must be [C] each, got {r.shape}, {a.shape}, "
+            f"{amp.shape}"
+        )
+    ok = np.isfinite(r) & np.isfinite(a) & np.isfinite(amp)  # a candidate with a NaN / inf field is skipped
+    if not ok.all():
+        r, a, amp = r[ok], a[ok], amp[ok]
+    if r.shape[0] == 0:
+        return out
     ranges = np.asarray(grid.ranges_m, dtype=np.float64)
     angles = np.asarray(grid.angles_rad, dtype=np.float64)
-    for r, a, amp in zip(np.atleast_1d(ranges_m), np.atleast_1d(angles_rad), np.atleast_1d(amplitudes), strict=True):
-        if not (math.isfinite(r) and math.isfinite(a) and math.isfinite(amp)):
-            continue
-        i = int(np.argmin(np.abs(angles - a)))
-        ridge = float(amp) * np.clip(1.0 - np.abs(ranges - r) / spread_m, 0.0, None)
-        np.maximum(out[i], ridge, out=out[i])
+    rows = np.abs(angles[None, :] - a[:, None]).argmin(axis=1)  # the nearest angle cell of each candidate
+    ridges = amp[:, None] * np.maximum(1.0 - np.abs(ranges[None, :] - r[:, None]) / spread_m, 0.0)
+    np.maximum.at(out, rows, ridges)  # the maximum where ridges meet (repeated rows accumulate)
     return out
 
 
@@ -333,7 +343,11 @@ def edge_tails(power: np.ndarray) -> tuple[int, int]:
     Returns:
         (k, m): the number of tail cells at the near and at the far end.
     """
-    env = np.asarray(power).max(axis=0)
+    return _envelope_tails(np.asarray(power).max(axis=0))
+
+
+def _envelope_tails(env: np.ndarray) -> tuple[int, int]:
+    """:func:`edge_tails` of the range envelope ``env`` (float [n_range])."""
     n = env.shape[0]
     if n < 3:
         return 0, 0
@@ -548,8 +562,9 @@ class PhysicsTracker(Tracker):
         weights = self._mask01
         if self.edge_tails:
             j0 = self._near_j  # the nearest allowed range cell: the window's near edge (the rim's, or the grid's)
-            near = j0 + edge_tails(power[:, j0:])[0]
-            far = edge_tails(power)[1]
+            env = power.max(axis=0)  # the range envelope, once for both ends
+            near = j0 + _envelope_tails(env[j0:])[0]
+            far = _envelope_tails(env)[1]
             # (only while an allowed cell remains between the tails: else the frame would give no estimate)
             if (near > j0 or far) and self.mask[:, near : self._n_r - far].any():
                 weights = weights.copy()
