@@ -70,7 +70,7 @@ TRIAL_ARRAYS = {
     "est_level_cm": "float64 [N, T] estimates [cm], NaN where none (or the tracker failed)",
     "est_range_m": "float64 [N, T] one-way range of the estimate [m]",
     "confidence": "float64 [N, T] 0..1",
-    "latency_ms": "float64 [N, T] pipeline time per update [ms]",
+    "latency_ms": "float64 [N, T] pipeline time per update [ms] (each pipeline over the trial on its own)",
     "path_range_m": "float64 [N, T] range of each frame on the tracker's final path() [m], NaN if none",
     "radar_height_m": "float64 [] radar to the inner bottom [m]",
     "container_radius_m": "float64 [] inner radius [m]",
@@ -232,14 +232,21 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
     est = {key: [[] for _ in range(n_trk)] for key in ("level", "range", "conf", "lat")}
     profiles: list[np.ndarray] = []
     spectra: list[np.ndarray] = []
+    frames: list[RadarFrame] = []  # the whole trial first (a 500-frame trial of 4 chirps is ~16 MB)
     for i, state in enumerate(scene.states(frame_period_s=cfg.frame_period_s, n_frames=n_frames)):
         if n_frames is not None and i >= n_frames:
             break
         adc = make_adc(state, rng)
-        frame = RadarFrame(index=i, time_s=float(state.time_s), adc=adc)
+        frames.append(RadarFrame(index=i, time_s=float(state.time_s), adc=adc))
         time_s.append(float(state.time_s))
         truth.append((float(state.truth.level_cm), float(state.truth.volume_ml), bool(state.truth.pouring)))
-        for k, pipe in enumerate(pipelines):
+    # then each pipeline over the trial's frames on its own, as on a live stream: nothing else runs between
+    # two of its frames, so its latency is not that of cold caches (interleaved with the synthesizer and the
+    # other pipelines, every pipeline here measured ~0.25 ms slower per frame); the frames and so the levels
+    # are the same either way (the scene does not depend on the estimates)
+    for k in range(n_trk):
+        for frame in frames:
+            pipe = pipelines[k]
             if pipe is None:
                 e_level, e_range, e_conf, lat = math.nan, math.nan, math.nan, math.nan
             else:
@@ -249,14 +256,18 @@ def _stream_trial(spec: TrialSpec) -> dict[str, np.ndarray]:
                     lat = (time.perf_counter_ns() - t0) * 1e-6
                     e_level, e_range, e_conf = float(e.level_cm), float(e.range_m), float(e.confidence)
                 except Exception as exc:  # the tracker died mid-trial: keep its frames so far, stop it
-                    errors[k] = f"{type(exc).__name__} at frame {i}: {exc}"
+                    errors[k] = f"{type(exc).__name__} at frame {frame.index}: {exc}"
                     pipelines[k] = None
                     e_level, e_range, e_conf, lat = math.nan, math.nan, math.nan, math.nan
             est["level"][k].append(e_level)
             est["range"][k].append(e_range)
             est["conf"][k].append(e_conf)
             est["lat"][k].append(lat)
-        if beamformer is not None:
+            if beamformer is not None and k == beamformer.source_index:  # its spectrum of this frame
+                spectra.append(beamformer(frame))
+                profiles.append(spectra[-1].max(axis=0))
+    if beamformer is not None and beamformer.source_index is None:
+        for frame in frames:
             spectra.append(beamformer(frame))
             profiles.append(spectra[-1].max(axis=0))
     n = len(time_s)
@@ -318,8 +329,9 @@ def _frame_maker(synth: Any, interferer_gain_db: float | None) -> Callable[[Any,
 
 def _spectrum_maker(cfg: Any, geometry: Any, pipelines: list[Any], names: list[str]) -> Callable[[Any], Any]:
     """Per frame, the spectrum the trackers saw: the ``last_spectrum`` of the physics pipeline (else the first
-    built one), taken after it processed the frame; a separate beamformer on the same grid when the pipeline
-    keeps none (a frame it skipped gives an all-zero spectrum)."""
+    built one), taken after it processed the frame (``make.source_index``: that pipeline's index); a separate
+    beamformer on the same grid when the pipeline keeps none (``source_index`` None; a frame the pipeline
+    skipped gives an all-zero spectrum)."""
     from radareye.dsp.beamform import Beamformer, default_grid
 
     order = ([names.index("physics")] if "physics" in names else []) + list(range(len(names)))
@@ -338,6 +350,9 @@ def _spectrum_maker(cfg: Any, geometry: Any, pipelines: list[Any], names: list[s
             return np.asarray(bf.process(frame).power, dtype=np.float32)
 
     make.grid = grid  # type: ignore[attr-defined]
+    make.source_index = (  # type: ignore[attr-defined]
+        pipelines.index(source) if source is not None and hasattr(source, "last_spectrum") else None
+    )
     return make
 
 

@@ -272,7 +272,9 @@ save_spectra = true
 
 
 def test_real_trial_equals_the_sim_source_through_the_pipeline() -> None:
-    """A trial without overrides sees exactly the frames of ``radareye track --source sim`` (SimSource)."""
+    """A trial without overrides sees exactly the frames of ``radareye track --source sim`` (SimSource): each
+    tracker's levels (the pipelines run one after the other over the trial, each as it would alone) and the
+    saved range profiles (the physics pipeline's spectra of those frames)."""
     from benchmarks.runner import run_trial
     from radareye.dsp.types import MountGeometry
     from radareye.pipeline import Pipeline
@@ -292,6 +294,13 @@ def test_real_trial_equals_the_sim_source_through_the_pipeline() -> None:
     np.testing.assert_allclose(res.data["truth_level_cm"], [t.level_cm for t in src.truth])
     assert res.data["profile"].shape == (12, res.data["grid_ranges_m"].shape[0])
     assert res.data["spectra"].shape[0] == 2
+    physics = Pipeline(src.config, geometry, tracker="physics")
+    levels, profiles = [], []
+    for f in SimSource("pour-basic-v1", seed=31, frames=12):
+        levels.append(physics.process(f).level_cm)
+        profiles.append(np.asarray(physics.last_spectrum.power, dtype=np.float32).max(axis=0))
+    np.testing.assert_array_equal(res.data["est_level_cm"][0], np.asarray(levels))
+    np.testing.assert_array_equal(res.data["profile"], np.asarray(profiles))
 
 
 @pytest.mark.slow
