@@ -346,3 +346,26 @@ def test_numba_is_imported_only_by_a_stage_that_uses_it_and_radareye_jit_0_turns
     lines = out.stdout.splitlines()
     assert lines[0] == "True False"  # RADAREYE_JIT=0: the numpy forms, numba never imported
     assert lines[1].startswith("error:") and "numba" in lines[1] and "RADAREYE_JIT" in lines[1]
+
+
+def test_a_kernel_compile_failure_warns_and_leaves_the_numpy_forms(monkeypatch: pytest.MonkeyPatch) -> None:
+    """numba present but unable to compile (another LLVM, a numba bug): a RuntimeWarning naming the cause, and
+    the stage runs its numpy forms (the same candidates as an explicit ``jit=False`` stage)."""
+
+    def broken(numba: object) -> None:
+        raise TypeError("no implementation for this signature")
+
+    monkeypatch.setattr(_jit, "_compile", broken)
+    _jit.kernels.cache_clear()
+    try:
+        with pytest.warns(RuntimeWarning, match="no implementation for this signature"):
+            assert _jit.kernels() is None
+        st = EspritStage(CFG, GRID)
+        assert st._kern is None
+        pre, frames, priors = _pour_frames(np.random.default_rng(3))
+        got = _run(st, pre, frames[:10], priors[:10])
+        want = _run(EspritStage(CFG, GRID, jit=False), pre, frames[:10], priors[:10])
+        assert [[c.range_m for c in a] for a in got] == [[c.range_m for c in b] for b in want]
+    finally:
+        monkeypatch.undo()
+        _jit.kernels.cache_clear()

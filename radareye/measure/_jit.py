@@ -4,16 +4,17 @@ ESPRIT's initial poles, the same steps as :meth:`radareye.measure.esprit.EspritS
 
 Why: on these tiny arrays (4 antennas x ~12 basis functions x <= 6 poles) the numpy forms spend most of their
 time in Python and array-call overhead (a Gauss-Newton step is ~20 numpy / LAPACK calls, ~40 us); compiled,
-a whole fit is one call. The linear algebra stays LAPACK's (numba's ``np.linalg``: Cholesky as the positive
-definiteness test, LU solves, ``zheevd``, ``zgeev``); only loops over the small products are compiled.
+a whole fit is one call. The factorizations stay LAPACK's (numba's ``np.linalg``: Cholesky, which is also the
+positive-definiteness test, the real symmetric eigenproblem, ``zgeev``, inverse, least squares); compiled
+are the loops over the small products and the triangular substitutions with the Cholesky factors.
 Results equal the numpy forms to rounding (tests/test_measure_esprit_speed_equivalence.py); the speed is
 measured side by side in ``python -m benchmarks.esprit_profile``.
 
 Use: :func:`kernels` returns the compiled functions, or None when numba cannot be imported or the environment
 sets ``RADAREYE_JIT=0``; callers then use the numpy forms. Compiled code is cached on disk (numba's
 ``cache=True``, in ``__pycache__``): the first process on a machine compiles for ~10-20 s, later ones load in
-well under a second. :func:`warm_up` compiles (or loads) both kernels at once, so that the first frame does not
-pay for it.
+well under a second. :func:`kernels` compiles (or loads) every kernel at once and runs it on small inputs, so that
+the first frame does not pay for it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from __future__ import annotations
 import functools
 import math
 import os
-from types import SimpleNamespace
+import warnings
+from collections.abc import Callable
+from types import ModuleType, SimpleNamespace
 
 import numpy as np
 
@@ -424,30 +427,47 @@ def initial_core(
 
 @functools.cache
 def kernels() -> SimpleNamespace | None:
-    """The compiled kernels (``fit``, ``esprit``), or None without numba or with ``RADAREYE_JIT=0``."""
-    if os.environ.get("RADAREYE_JIT", "1").strip() in ("0", "false", "no", "off"):
+    """The compiled kernels (``fit``, ``esprit``, ``initial``), compiled (or loaded from numba's disk cache) and
+    run once on small inputs of the types the stage passes, once per process; None without numba, with
+    ``RADAREYE_JIT=0``, or when numba fails to compile them (a warning says why; the numpy forms are used)."""
+    if os.environ.get("RADAREYE_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
         return None
     try:
         import numba
     except ImportError:
         return None
-    jit = numba.njit(cache=True, nogil=True)
+    try:
+        k = _compile(numba)
+        _warm_up(k)
+    except Exception as exc:  # noqa: BLE001 - any numba / LLVM failure: the numpy forms still work
+        warnings.warn(
+            f"radareye.measure: the compiled kernels are unavailable ({type(exc).__name__}: {exc}); the ESPRIT "
+            "stage uses its numpy forms (same results, slower)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
+    return k
+
+
+def _compile(numba: ModuleType) -> SimpleNamespace:
+    def jit(fn: Callable) -> Callable:
+        try:
+            return numba.njit(cache=True, nogil=True)(fn)
+        except RuntimeError:  # no writable cache location for this file: compiled per process instead
+            return numba.njit(nogil=True)(fn)
+
     glob = globals()
     # the helpers are called from compiled code: compiled first and bound in this module's namespace, which
     # numba reads when it compiles the callers
-    for name in ("_sin_phi", "_solve_pd", "_mdl_ascending", "_unitary_real"):
-        glob[name] = jit(glob[name])
-    glob["esprit_core"] = jit(esprit_core)
+    for name in ("_sin_phi", "_solve_pd", "_mdl_ascending", "_unitary_real", "esprit_core"):
+        glob[name] = jit(_PY[name])
     return SimpleNamespace(fit=jit(fit_core), esprit=glob["esprit_core"], initial=jit(initial_core))
 
 
-@functools.cache
-def warm_up() -> bool:
-    """Compile (or load from the disk cache) both kernels with the argument types the stage passes, once per
-    process; False without the kernels."""
-    k = kernels()
-    if k is None:
-        return False
+def _warm_up(k: SimpleNamespace) -> None:
+    """Compile (or load) every kernel with the argument types the stage passes, so that the first frame does
+    not pay for it."""
     rng = np.random.default_rng(0)
     y = rng.standard_normal((4, 16)) + 1j * rng.standard_normal((4, 16))
     k.esprit(y, -1, 4, 8)
@@ -477,4 +497,7 @@ def warm_up() -> bool:
         math.nan,
         1,
     )
-    return True
+
+
+#: the pure-Python helpers, kept for recompiling (``kernels`` binds their compiled forms to the module names)
+_PY = {name: globals()[name] for name in ("_sin_phi", "_solve_pd", "_mdl_ascending", "_unitary_real", "esprit_core")}

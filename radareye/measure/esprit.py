@@ -232,7 +232,10 @@ def esprit_poles(
         raise MeasureError(f"esprit_poles: {n} samples are too few for a Hankel matrix of {n_rows} rows")
     kern = _jit.kernels() if jit is not False else None
     if jit and kern is None:
-        raise MeasureError("esprit_poles: jit=True needs numba (pip install numba), and RADAREYE_JIT not 0")
+        raise MeasureError(
+            "esprit_poles: jit=True needs the compiled kernels: numba installed (pip install numba), RADAREYE_JIT "
+            "not 0, and numba able to compile them (a RuntimeWarning says why not)"
+        )
     if kern is not None:
         return kern.esprit(y, -1 if order is None else int(order), int(max_order), n_rows)
     # [L, channels * cols]: channels as snapshots
@@ -353,8 +356,8 @@ class EspritStage(MeasureStage):
         jit: the compiled fit and ESPRIT (:mod:`radareye.measure._jit`: the same steps as the numpy forms,
             results equal to rounding, several times faster per frame) when True (an error without numba),
             the numpy forms when False; None (default): compiled when numba can be imported and the
-            environment does not set ``RADAREYE_JIT=0``. The kernels are compiled (or loaded from numba's disk
-            cache) when the stage is built, not on its first frame.
+            environment does not set ``RADAREYE_JIT=0`` (and numba compiles them). The kernels are compiled (or
+            loaded from numba's disk cache) when the first stage is built, not on its first frame.
     """
 
     def __init__(
@@ -428,9 +431,10 @@ class EspritStage(MeasureStage):
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._kern = _jit.kernels() if jit is not False else None
         if jit and self._kern is None:
-            raise MeasureError("EspritStage: jit=True needs numba (pip install numba), and RADAREYE_JIT not 0")
-        if self._kern is not None:
-            _jit.warm_up()
+            raise MeasureError(
+                "EspritStage: jit=True needs the compiled kernels: numba installed (pip install numba), RADAREYE_JIT "
+                "not 0, and numba able to compile them (a RuntimeWarning says why not)"
+            )
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
         if self.max_order < 1:
