@@ -425,6 +425,13 @@ def initial_core(
     return out[: n_out + 1].copy()
 
 
+#: why ``jit=True`` failed (the message of the callers' error)
+REQUIRED = (
+    "jit=True needs the compiled kernels: numba installed (pip install numba), RADAREYE_JIT not 0, and numba able "
+    "to compile them (a RuntimeWarning says why not)"
+)
+
+
 @functools.cache
 def kernels() -> SimpleNamespace | None:
     """The compiled kernels (``fit``, ``esprit``, ``initial``), compiled (or loaded from numba's disk cache) and

@@ -86,20 +86,20 @@ prior; tried only after a frame that H0 explained, ``warm_needs_fit``); otherwis
 integrated SNR below ``min_snr`` are pruned; a free pole is seeded at the prior when
 ESPRIT found none within ``seed_bins`` (one frame's ESPRIT can merge two echoes a fraction of a bin apart).
 
-Cost per frame: one [M, K] x [K, ~40] product; per ESPRIT start (H0 unless warm, H1 whenever tried) one
-Hankel covariance and a [14, 14] Hermitian eigenproblem; per fit 2-3 Gauss-Newton steps on the reduced
-[M, n_basis, P] system (the fixed clutter columns and their prior rows eliminated once per static model: a
-QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with tabulated model columns and one small
-Cholesky solve per antenna per step. On these tiny arrays the numpy forms spend most of their time in call
-overhead (a step is ~20 numpy / LAPACK calls, ~40 us on one core), so by default the fit and ESPRIT's start
-run as compiled kernels (:mod:`radareye.measure._jit`, numba; the same steps, LAPACK's factorizations, results
-equal to rounding; ``jit=False`` or ``RADAREYE_JIT=0`` for the numpy forms). On the simulator's pours H0 often
-looks wrong (a start pole near the static echo just behind the bottom, a misfit above what the learned noise
-explains), so H1 is tried on most frames: ~1.35 ESPRIT starts and ~1.85 fits per frame with the sticky
-hypothesis. Measured on one core (``python -m benchmarks.esprit_profile CAPTURE``, which prints the three
-forms side by side): a fit 21 us compiled, 153 us in numpy, 240 us literal; the stage 0.29 ms per frame
-compiled, 0.69 ms in numpy; the whole pipeline ~0.46 ms (0.89 ms with the numpy forms). The eigenproblem
-(~22 us in LAPACK's ``zheevd`` for [14, 14]) is now the largest single cost of an ESPRIT start.
+Cost per frame: one [M, K] x [K, ~40] product; per ESPRIT start (H0 unless warm, H1 whenever tried) one Hankel
+covariance and a [14, 14] Hermitian eigenproblem (solved in real form by the compiled kernel); per fit 2-3
+Gauss-Newton steps on the reduced [M, n_basis, P] system (the fixed clutter columns and their prior rows
+eliminated once per static model: a QR whose complement is cached, :meth:`EspritStage._fixed_basis`), with
+tabulated model columns and one small Cholesky solve per antenna per step. On these tiny arrays the numpy
+forms spend most of their time in call overhead (a step is ~20 numpy / LAPACK calls, ~40 us on one core), so
+by default the fit and ESPRIT's start run as compiled kernels (:mod:`radareye.measure._jit`, numba; the same
+steps, LAPACK's factorizations, results equal to rounding; ``jit=False`` or ``RADAREYE_JIT=0`` for the numpy
+forms). On the simulator's pours H0 often looks wrong (a start pole near the static echo just behind the
+bottom, a misfit above what the learned noise explains), so H1 is tried on most frames: ~1.35 ESPRIT starts
+and ~1.85 fits per frame with the sticky hypothesis. Measured on one core (``python -m
+benchmarks.esprit_profile CAPTURE``, which prints the three forms side by side): a fit 20 us compiled, 150 us
+in numpy, 230 us literal; the stage 0.26 ms per frame compiled, 0.64 ms in numpy; the whole pipeline ~0.44 ms
+(0.82 ms with the numpy forms). An ESPRIT start costs ~23 us compiled, most of it the eigenproblem in LAPACK.
 """
 
 from __future__ import annotations
@@ -232,10 +232,7 @@ def esprit_poles(
         raise MeasureError(f"esprit_poles: {n} samples are too few for a Hankel matrix of {n_rows} rows")
     kern = _jit.kernels() if jit is not False else None
     if jit and kern is None:
-        raise MeasureError(
-            "esprit_poles: jit=True needs the compiled kernels: numba installed (pip install numba), RADAREYE_JIT "
-            "not 0, and numba able to compile them (a RuntimeWarning says why not)"
-        )
+        raise MeasureError(f"esprit_poles: {_jit.REQUIRED}")
     if kern is not None:
         return kern.esprit(y, -1 if order is None else int(order), int(max_order), n_rows)
     # [L, channels * cols]: channels as snapshots
@@ -431,10 +428,7 @@ class EspritStage(MeasureStage):
         self.spacing_m = cfg.wavelength_m / 2.0 if spacing_m is None else float(spacing_m)
         self._kern = _jit.kernels() if jit is not False else None
         if jit and self._kern is None:
-            raise MeasureError(
-                "EspritStage: jit=True needs the compiled kernels: numba installed (pip install numba), RADAREYE_JIT "
-                "not 0, and numba able to compile them (a RuntimeWarning says why not)"
-            )
+            raise MeasureError(f"EspritStage: {_jit.REQUIRED}")
         self._m_c = np.arange(cfg.num_rx) - 0.5 * (cfg.num_rx - 1)  # antenna index from the array centre
         self._steer_phase = 2.0 * math.pi * float(cfg.freqs_hz[0]) * np.arange(cfg.num_rx) * self.spacing_m / C_M_PER_S
         if self.max_order < 1:
