@@ -26,6 +26,8 @@ $(STAMP): pyproject.toml | system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e ".[all]"
+	@echo "compiling the ESPRIT stage's numba kernels once (~20 s; cached in radareye/measure/__pycache__)"
+	$(BIN)/python -c "from radareye.measure._jit import kernels; kernels()"
 	touch $(STAMP)
 
 demo: system-deps $(STAMP)
