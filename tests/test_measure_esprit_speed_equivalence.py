@@ -356,6 +356,7 @@ def test_a_kernel_compile_failure_warns_and_leaves_the_numpy_forms(monkeypatch: 
         raise TypeError("no implementation for this signature")
 
     monkeypatch.setattr(_jit, "_compile", broken)
+    monkeypatch.setenv("RADAREYE_JIT", "1")  # also where the suite runs with the kernels off
     _jit.kernels.cache_clear()
     try:
         with pytest.warns(RuntimeWarning, match="no implementation for this signature"):
