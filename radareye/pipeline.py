@@ -12,14 +12,17 @@ spectrum is formed, neither the clutter filter nor the tracker sees them (a zero
 the clutter background and pull the path), and :meth:`Pipeline.process` returns ``LevelEstimate.none()``
 (NaN: the CLI writes an empty level). The tracker's next update then spans the gap (its rate bound uses the
 frames' times). An all-zero frame (a dead capture, nothing was measured) is skipped the same way: after a
-clutter filter it would otherwise turn into the negated background and produce a made-up level. Frames whose
-spectrum is unusable (non-finite) also give NaN, decided by the tracker.
+clutter filter it would otherwise turn into the negated background and produce a made-up level. A frame with a
+non-finite sample (NaN or inf: not from an ADC, but possible in a float capture such as an HDF5 export) is
+skipped the same way: it would poison the clutter filter's background for good and has no least-squares fit.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
 from typing import Any
+
+import numpy as np
 
 from radareye.config import RadarConfig
 from radareye.dsp.beamform import Beamformer, default_grid
@@ -131,9 +134,9 @@ class Pipeline:
         return self.beamformer.process(frame)
 
     def process(self, frame: RadarFrame) -> LevelEstimate:
-        """One raw frame -> its level estimate (NaN for frames with lost bytes or all-zero samples; see the
-        module docstring)."""
-        if not frame.complete or not frame.adc.any():
+        """One raw frame -> its level estimate (NaN for frames with lost bytes, all-zero or non-finite samples;
+        see the module docstring)."""
+        if not frame.complete or not frame.adc.any() or not np.isfinite(frame.adc).all():
             self.last_spectrum = None
             self.frames_skipped += 1
             return LevelEstimate.none()

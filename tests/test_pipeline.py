@@ -84,3 +84,28 @@ def test_all_zero_frame_gives_no_estimate_even_after_a_clutter_filter() -> None:
     dead = RadarFrame(10, 0.2, np.zeros(CFG.frame_shape, np.complex64))
     assert not pipe.process(dead).valid
     assert pipe.process(_frame(11, 0.03, rng)).valid
+
+
+@pytest.mark.parametrize("measure", ["auto", "none"])
+def test_a_frame_with_a_nan_sample_is_skipped_like_a_lost_one(measure: str) -> None:
+    """A NaN (or inf) sample: no estimate for that frame, no error, and the frames after it estimated as if it
+    had never come (the model-based stage and the adaptive clutter filter never see it)."""
+    rng = np.random.default_rng(5)
+    frames = [_frame(k, 0.03 + 2e-4 * k, rng) for k in range(25)]
+    bad = [frames[12].adc.copy(), frames[13].adc.copy()]
+    bad[0][0, 1, 7] = np.nan
+    bad[1][2, 0, 3] = np.inf
+    clutter = "adaptive" if measure == "none" else "auto"
+    pipe = Pipeline(CFG, GEO, "physics", measure=measure, clutter=clutter)
+    ref = Pipeline(CFG, GEO, "physics", measure=measure, clutter=clutter)
+    got, want = [], []
+    for k, f in enumerate(frames):
+        if k in (12, 13):
+            est = pipe.process(RadarFrame(f.index, f.time_s, bad[k - 12]))
+            assert not est.valid and math.isnan(est.level_cm)
+            continue
+        got.append(pipe.process(f).level_cm)
+        want.append(ref.process(f).level_cm)
+    assert pipe.frames_skipped == 2
+    np.testing.assert_array_equal(got, want)
+    assert np.all(np.isfinite(got))
