@@ -909,26 +909,34 @@ class EspritStage(MeasureStage):
             sp = sp_of_c if sp_of_c is not None else self._sin_phi_mp(c)
         return om, sp, c.T, c_q.T, nv, om_std
 
+    def _band_m(self, guard_bins: float) -> tuple[float, float]:
+        """The range window widened by ``guard_bins`` on each side [m] (open interval)."""
+        lo, hi = self.range_window
+        g = guard_bins * self.bin_m
+        return lo - g, hi + g
+
+    def _merge_gap(self, sep_bins: float | None) -> float:
+        """Pole separation [rad/sample] below which neighbours merge (``sep_bins``, default ``min_sep_bins``)."""
+        return (self.min_sep_bins if sep_bins is None else sep_bins) * self.bin_omega
+
     def _in_band(self, omega: np.ndarray, guard_bins: float = 0.5) -> np.ndarray:
         """Poles whose range lies in the range window widened by ``guard_bins`` on each side."""
-        lo, hi = self.range_window
+        r_lo, r_hi = self._band_m(guard_bins)
         r = omega / self.beta
-        g = guard_bins * self.bin_m
-        return (r > lo - g) & (r < hi + g)
+        return (r > r_lo) & (r < r_hi)
 
     def _initial_poles(
         self, y: np.ndarray, max_order: int, guard_bins: float = 0.5, sep_bins: float | None = None
     ) -> np.ndarray:
         """ESPRIT poles [rad/sample] within ``guard_bins`` of the window from the decimated samples y [M, n_dec],
         neighbours closer than ``sep_bins`` (default ``min_sep_bins``) merged."""
-        if self._kern is not None:
-            lo, hi = self.range_window
-            g = guard_bins * self.bin_m
-            gap = (self.min_sep_bins if sep_bins is None else sep_bins) * self.bin_omega
+        if self._kern is not None:  # the same steps compiled (_jit.initial_core)
             y = np.ascontiguousarray(y, dtype=np.complex128)
+            r_lo, r_hi = self._band_m(guard_bins)
             return self._kern.initial(
-                y, int(max_order), y.shape[1] // 2, self.omega_c, self.decimation, self.beta, lo - g, hi + g, gap
-            )
+                y, int(max_order), y.shape[1] // 2, self.omega_c, self.decimation, self.beta, r_lo, r_hi,
+                self._merge_gap(sep_bins),
+            )  # fmt: skip
         z = esprit_poles(y, None, max_order, jit=False)
         omega = self.omega_c + np.angle(z) / self.decimation
         return self._merge(np.sort(omega[self._in_band(omega, guard_bins)]), sep_bins)
@@ -962,7 +970,7 @@ class EspritStage(MeasureStage):
         term), which ESPRIT's common-pole model can split into a close pair."""
         if omega.shape[0] < 2:
             return omega
-        gap = (self.min_sep_bins if sep_bins is None else sep_bins) * self.bin_omega
+        gap = self._merge_gap(sep_bins)
         apart = np.diff(omega) > gap
         if apart.all():  # no neighbours to merge (the usual case)
             return omega
