@@ -308,18 +308,17 @@ POUR_VARIANTS = {
 }
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", list(POUR_VARIANTS))
-def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
-    """0 dB pour on another waveform/mount. ``height-0.40`` starts with an empty container whose bottom echo
-    (~1000 counts) is weaker than the leakage (1300 counts, as in the real fixture frame) at the 6 cm edge of
-    the default window: at HEAD d2ac557 the tracker started there (34.0 cm = H - 6 cm) for the whole pour."""
-    cfg_name, scene, bound_cm = POUR_VARIANTS[name]
-    text = _variant_cfg(cfg_name)
+def _track_variant_pour(
+    text: str, scene: synth.Scene, seed: int, tmp_path: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 0.3 s static, 3.5 s 0 -> 7 cm fill, 2 s static capture on the waveform ``text`` through ``radareye track``
+    (replay, the contract's geometry); checks the CSV's header and frame numbers. Returns (truth level [cm],
+    pouring flags, estimated level [cm]) per frame."""
     period_s = synth.parse_waveform(text).period_s
-    n_fill = int(round(3.5 / period_s))
-    level, pouring = synth.static_then_fill(int(round(0.3 / period_s)), n_fill, int(round(2.0 / period_s)), 0.0, 7.0)
-    synth.write_capture(tmp_path, text, level, pouring, scene, seed=5)
+    level, pouring = synth.static_then_fill(
+        int(round(0.3 / period_s)), int(round(3.5 / period_s)), int(round(2.0 / period_s)), 0.0, 7.0
+    )
+    synth.write_capture(tmp_path, text, level, pouring, scene, seed=seed)
     r = synth.run_cli(
         "track", "--source", "replay", "--adc", str(tmp_path / "capture.bin"), "--cfg", str(tmp_path / "capture.cfg"),
         "--radar-height", f"{scene.radar_height_m}", "--container-radius", f"{scene.container_radius_m}",
@@ -329,6 +328,17 @@ def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
     header, frame, _, est = synth.parse_levels_csv((tmp_path / "levels.csv").read_text())
     assert header == ["frame", "time_s", "level_cm"]
     np.testing.assert_array_equal(frame, np.arange(level.size))
+    return level, pouring, est
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(POUR_VARIANTS))
+def test_physics_pour_on_variant(name: str, tmp_path: Path) -> None:
+    """0 dB pour on another waveform/mount. ``height-0.40`` starts with an empty container whose bottom echo
+    (~1000 counts) is weaker than the leakage (1300 counts, as in the real fixture frame) at the 6 cm edge of
+    the default window: at HEAD d2ac557 the tracker started there (34.0 cm = H - 6 cm) for the whole pour."""
+    cfg_name, scene, bound_cm = POUR_VARIANTS[name]
+    level, pouring, est = _track_variant_pour(_variant_cfg(cfg_name), scene, 5, tmp_path)
     s_pour = _stats(est, level, pouring == 1)
     s_static = _stats(est, level, synth.settled_static(pouring))
     print(f"pour 0 dB on {name}: pouring {_fmt(s_pour)}; static {_fmt(s_static)}")
@@ -347,20 +357,8 @@ def test_physics_pour_on_variant_with_6db_interferer(cfg_name: str, tmp_path: Pa
     holds it: 0.27 cm with 1, but it is off by default, see its docstring).
     ODS, 128 samples at 50 ms: ten "pre-pour" frames reached 0.2 s into the pour (pouring median 1.08 cm; with
     the pre-pour period capped at 0.18 s: 0.10 cm)."""
-    text = _variant_cfg(cfg_name)
-    period_s = synth.parse_waveform(text).period_s
-    level, pouring = synth.static_then_fill(
-        int(round(0.3 / period_s)), int(round(3.5 / period_s)), int(round(2.0 / period_s)), 0.0, 7.0
-    )
     scene = synth.Scene(interferer_db=6.0, interferer_angle_rad=math.radians(14.0))
-    synth.write_capture(tmp_path, text, level, pouring, scene, seed=7)
-    r = synth.run_cli(
-        "track", "--source", "replay", "--adc", str(tmp_path / "capture.bin"), "--cfg", str(tmp_path / "capture.cfg"),
-        "--radar-height", f"{scene.radar_height_m}", "--container-radius", f"{scene.container_radius_m}",
-        "--output", str(tmp_path / "levels.csv"), "-q",
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr
-    _, _, _, est = synth.parse_levels_csv((tmp_path / "levels.csv").read_text())
+    level, pouring, est = _track_variant_pour(_variant_cfg(cfg_name), scene, 7, tmp_path)
     s_pour = _stats(est, level, pouring == 1)
     s_static = _stats(est, level, synth.settled_static(pouring))
     print(f"6 dB @14 deg on {cfg_name}: pouring {_fmt(s_pour)}; static {_fmt(s_static)}")
